@@ -1,0 +1,18 @@
+"""snowsim: SPH snow with Herschel-Bulkley viscosity, after Takahashi & Fujishiro.
+
+Python API::
+
+    import snowsim
+    scene = snowsim.load_scene("snow-block")       # a built-in name or a TOML path
+    sim = snowsim.Simulation(scene)
+    sim.step()                                     # one adaptive time step
+    summary = sim.run(out="out/block")             # frames + summary.json
+"""
+
+__version__ = "0.1.0"
+
+from .scene import Scene, SceneError, builtin_scenes, load_scene, parse_scene  # noqa: E402
+from .simulation import Simulation, SimulationError  # noqa: E402
+
+__all__ = ["Scene", "SceneError", "Simulation", "SimulationError", "builtin_scenes", "load_scene", "parse_scene",
+           "__version__"]

@@ -1,0 +1,121 @@
+"""Command line: ``snowsim run | scenes | validate | schema``.
+
+Exit codes: 0 success; 2 bad input (scene, arguments, output folder);
+3 the simulation became unstable (frames so far and summary.json are kept);
+130 interrupted (Ctrl-C; frames so far and summary.json are kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+def _error(msg: str, code: int) -> int:
+    print(f"snowsim: error: {msg}", file=sys.stderr)
+    return code
+
+
+def _positive(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+        return v
+    return parse
+
+
+def _parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    ap = argparse.ArgumentParser(prog="snowsim", description="SPH snow: trampling, sintering, heat.")
+    ap.add_argument("--version", action="version", version=f"snowsim {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run a scene file or a built-in scene, writing frames and a summary")
+    r.add_argument("scene", help="path to a scene .toml file, or the name of a built-in scene (see `snowsim scenes`)")
+    r.add_argument("--out", required=True, help="output folder (created if missing)")
+    r.add_argument("--duration", type=_positive("--duration"), help="override simulation.duration [s]")
+    r.add_argument("--fps", type=_positive("--fps"), help="override simulation.fps [frames per simulated s]")
+    r.add_argument("--overwrite", action="store_true", help="replace the frames of an earlier run in --out")
+    r.add_argument("--quiet", action="store_true", help="no progress display")
+
+    sub.add_parser("scenes", help="list the built-in scenes")
+
+    v = sub.add_parser("validate", help="check a scene file and print the particle count")
+    v.add_argument("scene")
+
+    s = sub.add_parser("schema", help="print the JSON schema of the scene format")
+    s.add_argument("--markdown", action="store_true", help="print the reference table instead")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from .scene import SceneError
+
+    try:
+        return _COMMANDS[args.command](args)
+    except SceneError as e:
+        return _error(str(e), EXIT_INPUT)
+
+
+def _cmd_scenes(args) -> int:
+    from .scene import builtin_scenes
+
+    for name, desc in builtin_scenes().items():
+        print(f"{name:<14} {desc}")
+    return EXIT_OK
+
+
+def _cmd_validate(args) -> int:
+    from .scene import load_scene
+
+    sc = load_scene(args.scene)
+    print(f"{args.scene}: ok ({sc.particle_count()} particles)")
+    return EXIT_OK
+
+
+def _cmd_schema(args) -> int:
+    from . import schema
+
+    print(schema.markdown_reference() if args.markdown else json.dumps(schema.json_schema(), indent=2))
+    return EXIT_OK
+
+
+def _cmd_run(args) -> int:
+    from .output import OutputError
+    from .scene import load_scene
+    from .simulation import Simulation, SimulationError
+
+    over = {"simulation": {k: getattr(args, k) for k in ("duration", "fps") if getattr(args, k) is not None}}
+    scene = load_scene(args.scene, over)
+    if not args.quiet:
+        print(f"snowsim: {scene.name}: {scene.particle_count()} particles -> {args.out}", file=sys.stderr)
+    sim = Simulation(scene)
+    try:
+        summary = sim.run(out=args.out, progress=not args.quiet, overwrite=args.overwrite)
+    except OutputError as e:
+        return _error(str(e), EXIT_INPUT)
+    except SimulationError as e:
+        return _error(f"{e}\n  frames written so far and summary.json are in {args.out}", EXIT_UNSTABLE)
+    except KeyboardInterrupt:
+        return _error(f"interrupted; frames written so far and summary.json are in {args.out}", EXIT_INTERRUPTED)
+    if not args.quiet:
+        print(f"snowsim: done: {summary['frames']} frames, {summary['steps']} steps, "
+              f"{summary['wall_time_s']:.1f} s wall ({summary['steps_per_s']:.0f} steps/s)", file=sys.stderr)
+    return EXIT_OK
+
+
+_COMMANDS = {"run": _cmd_run, "scenes": _cmd_scenes, "validate": _cmd_validate, "schema": _cmd_schema}
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,203 @@
+"""Static model (parameters from the scene) and time-varying state.
+
+``Model`` holds what does not change during a run: material parameters, kernel
+constants, the domain and the time-step controls.  ``State`` holds the particle
+arrays.  Per-particle arrays are kept in neighbour-grid cell order (permuted
+every step); ``State.id`` maps each slot back to the particle's fixed index.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .physics import sph_kernels_mueller2003 as kern
+from .physics.pressure_mueller2003 import PRESSURE_FORMS
+from .physics.viscosity_herschel_bulkley import YIELD_MODELS
+from .scene import Scene, region_points
+from .schema import WALL_FACES
+
+SNOW = 0
+"""Material index of snow in ``State.material``."""
+
+MATERIAL_NAMES = ("snow",)
+"""Names of the material indices written to frames."""
+
+
+def lattice_mass(rho0: float, spacing: float, h: float) -> float:
+    """Particle mass [kg] that makes the poly6 density of an infinite cubic
+    lattice of the given spacing equal rho0 exactly:
+    ``m = rho0 / sum_lattice W_poly6(|r|, h)`` (self included)."""
+    k = int(math.ceil(h / spacing))
+    r = np.arange(-k, k + 1) * spacing
+    gx, gy, gz = np.meshgrid(r, r, r, indexing="ij")
+    r2 = gx**2 + gy**2 + gz**2
+    w = np.where(r2 < h * h, (h * h - r2) ** 3, 0.0).sum() * kern.poly6_coef(h)
+    return rho0 / w
+
+
+@dataclass
+class Model:
+    """Parameters of a run (static).  Units SI.
+
+    h: SPH support radius [m]; spacing: particle spacing [m]; radius: contact
+    radius spacing/2 [m]; mass: snow particle mass [kg]; rho0: rest density
+    [kg/m^3]; stiffness: k [m^2/s^2]; sound_speed: sqrt(k) [m/s];
+    gravity: [m/s^2], shape (3,); lo, hi: domain corners [m], shape (3,);
+    walled: shape (6,) int8, faces x-, x+, y-, y+, z-, z+.
+    """
+
+    dtype: type
+    h: float
+    spacing: float
+    radius: float
+    mass: float
+    rho0: float
+    stiffness: float
+    sound_speed: float
+    clamp_negative: bool
+    pressure_scale: float
+    gravity: np.ndarray
+    poly6_coef: float
+    grad_coef: float
+    eta_kernel: object
+    mu: float
+    flow_index: float
+    yield_stress: float
+    regularisation: float
+    eta_max: float
+    implicit_viscosity: bool
+    viscosity_enabled: bool
+    cg_tolerance: float
+    cg_max_iterations: int
+    lo: np.ndarray
+    hi: np.ndarray
+    walled: np.ndarray
+    wall_k_r: float
+    wall_zeta: float
+    wall_friction: float
+    wall_zeta_t: float
+    dt_max: float
+    dt_min: float
+    cfl: float
+    force_factor: float
+    contact_factor: float
+    viscous_factor: float
+    duration: float
+    fps: float
+
+
+@dataclass
+class State:
+    """Particle state, arrays in cell order.
+
+    x: positions [m], (n, 3); v: velocities [m/s], (n, 3); m: masses [kg], (n,);
+    rho: density [kg/m^3], (n,); p: pressure [Pa], (n,); eta: effective
+    viscosity [Pa s], (n,); acc: acceleration of the last step [m/s^2], (n, 3);
+    material: material index, (n,) int8; body: rigid body index or -1, (n,)
+    int32; id: fixed particle index, (n,) int64; time: [s]; steps: count.
+    """
+
+    x: np.ndarray
+    v: np.ndarray
+    m: np.ndarray
+    rho: np.ndarray
+    p: np.ndarray
+    eta: np.ndarray
+    acc: np.ndarray
+    material: np.ndarray
+    body: np.ndarray
+    id: np.ndarray
+    time: float = 0.0
+    steps: int = 0
+    permuted: tuple = field(default=("x", "v", "m", "material", "body", "id"))
+
+    @property
+    def n(self) -> int:
+        return self.x.shape[0]
+
+    def by_id(self, name: str) -> np.ndarray:
+        """Array ``name`` reordered so row k belongs to particle k."""
+        a = getattr(self, name)
+        out = np.empty_like(a)
+        out[self.id] = a
+        return out
+
+
+def build(scene: Scene) -> tuple[Model, State]:
+    """Model and initial state of a validated scene."""
+    c = scene.config
+    sim, dom, snow, visc, wall = c["simulation"], c["domain"], c["snow"], c["snow"]["viscosity"], c["domain"]["wall"]
+    dtype = np.float32 if sim["precision"] == "float32" else np.float64
+    s = snow["spacing"]
+    h = s * snow["smoothing_ratio"]
+    mass = lattice_mass(snow["density"], s, h)
+
+    rng = np.random.default_rng(sim["seed"])
+    xs, vs = [], []
+    for r in c["regions"]:
+        pts = region_points(r, s)
+        if r["jitter"] > 0:
+            pts = pts + rng.uniform(-r["jitter"], r["jitter"], size=pts.shape) * s
+        xs.append(pts)
+        vs.append(np.broadcast_to(np.asarray(r["velocity"]), pts.shape))
+    x = np.ascontiguousarray(np.concatenate(xs), dtype=dtype)
+    v = np.ascontiguousarray(np.concatenate(vs), dtype=dtype)
+    n = x.shape[0]
+
+    k = snow["stiffness"]
+    model = Model(
+        dtype=dtype,
+        h=h,
+        spacing=s,
+        radius=0.5 * s,
+        mass=mass,
+        rho0=snow["density"],
+        stiffness=k,
+        sound_speed=math.sqrt(k),
+        clamp_negative=snow["negative_pressure"] == "clamp",
+        pressure_scale=PRESSURE_FORMS[snow["pressure_force"]],
+        gravity=np.asarray(sim["gravity"], dtype=dtype),
+        poly6_coef=kern.poly6_coef(h),
+        grad_coef=kern.spiky_grad_coef(h),
+        eta_kernel=YIELD_MODELS[visc["model"]],
+        mu=visc["consistency"],
+        flow_index=visc["flow_index"],
+        yield_stress=visc["yield_stress"],
+        regularisation=visc["regularisation"],
+        eta_max=visc["max_viscosity"],
+        implicit_viscosity=visc["integration"] == "implicit",
+        viscosity_enabled=(visc["consistency"] > 0 or visc["yield_stress"] > 0),
+        cg_tolerance=visc["tolerance"],
+        cg_max_iterations=visc["max_iterations"],
+        lo=np.asarray(dom["min"], dtype=dtype),
+        hi=np.asarray(dom["max"], dtype=dtype),
+        walled=np.array([f in dom["walls"] for f in WALL_FACES], dtype=np.int8),
+        wall_k_r=wall["stiffness"] * s,
+        wall_zeta=wall["damping_ratio"],
+        wall_friction=wall["friction"],
+        wall_zeta_t=wall["tangential_damping_ratio"],
+        dt_max=sim["dt_max"],
+        dt_min=sim["dt_min"],
+        cfl=sim["cfl"],
+        force_factor=sim["force_factor"],
+        contact_factor=sim["contact_factor"],
+        viscous_factor=sim["viscous_factor"],
+        duration=sim["duration"],
+        fps=sim["fps"],
+    )
+    state = State(
+        x=x,
+        v=v,
+        m=np.full(n, mass, dtype=dtype),
+        rho=np.zeros(n, dtype=dtype),
+        p=np.zeros(n, dtype=dtype),
+        eta=np.zeros(n, dtype=dtype),
+        acc=np.zeros((n, 3), dtype=dtype),
+        material=np.full(n, SNOW, dtype=np.int8),
+        body=np.full(n, -1, dtype=np.int32),
+        id=np.arange(n, dtype=np.int64),
+    )
+    return model, state

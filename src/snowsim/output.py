@@ -1,0 +1,84 @@
+"""Writing a run: resolved scene, frames, summary (format: docs/output-format.md).
+
+Every file is written to a temporary name and renamed into place, so a run
+that stops (blow-up, Ctrl-C, crash) leaves only complete files behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .model import MATERIAL_NAMES
+
+FRAME_FIELDS = ("x", "v", "rho", "p", "material", "body")
+
+
+class OutputError(OSError):
+    """The output folder cannot be used."""
+
+
+def _atomic_write_bytes(path: Path, data: bytes):
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+class RunWriter:
+    """Writes ``DIR/scene.resolved.toml``, ``DIR/frames/frame_NNNNN.npz``, ``DIR/summary.json``."""
+
+    def __init__(self, out: str | os.PathLike, sim, overwrite: bool = False):
+        self.dir = Path(out)
+        self.frames = self.dir / "frames"
+        if self.dir.exists() and not self.dir.is_dir():
+            raise OutputError(f"{self.dir}: exists and is not a folder")
+        if self.frames.exists() and any(self.frames.iterdir()):
+            if not overwrite:
+                raise OutputError(f"{self.dir}: already holds frames of a run; choose another --out "
+                                  f"or pass --overwrite to replace them")
+            shutil.rmtree(self.frames)
+        try:
+            self.frames.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise OutputError(f"{self.dir}: cannot create the output folder ({e.strerror})") from None
+        _atomic_write_bytes(self.dir / "scene.resolved.toml", sim.scene.to_toml().encode())
+        self.dtype = sim.model.dtype
+
+    def write_frame(self, k: int, state):
+        """One frame, particles in fixed id order (row k is particle k in every frame)."""
+        arrays = {name: state.by_id(name) for name in FRAME_FIELDS}
+        arrays["time"] = np.asarray(state.time, dtype=np.float64)
+        arrays["frame"] = np.asarray(k, dtype=np.int64)
+        arrays["material_names"] = np.asarray(MATERIAL_NAMES)
+        path = self.frames / f"frame_{k:05d}.npz"
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+
+    def write_summary(self, summary: dict):
+        summary = dict(summary, snowsim_version=__version__)
+        _atomic_write_bytes(self.dir / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
+
+
+def _stats(a: np.ndarray) -> dict:
+    if a.size == 0:
+        return {"min": None, "max": None, "mean": None}
+    return {"min": float(a.min()), "max": float(a.max()), "mean": float(a.mean(dtype=np.float64))}
+
+
+def field_stats(state) -> dict:
+    """min / max / mean of the key fields of the current state."""
+    speed = np.sqrt((state.v.astype(np.float64) ** 2).sum(axis=1))
+    return {
+        "rho": _stats(state.rho),
+        "p": _stats(state.p),
+        "speed": _stats(speed),
+        "z": _stats(state.x[:, 2]),
+        "eta": _stats(state.eta),
+    }

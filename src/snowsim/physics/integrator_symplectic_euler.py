@@ -1,0 +1,61 @@
+"""Symplectic (semi-implicit) Euler: v += dt a, then x += dt v (new v).
+
+Plus the reductions the adaptive time step needs.
+"""
+
+import math
+
+from numba import njit, prange
+
+
+@njit(parallel=True, cache=True)
+def max_speed_and_acceleration(v, acc):
+    """(max |v| [m/s], max |a| [m/s^2]); NaN if any component is not finite."""
+    n = v.shape[0]
+    v2 = 0.0
+    a2 = 0.0
+    bad = 0
+    for i in prange(n):
+        s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        t = acc[i, 0] * acc[i, 0] + acc[i, 1] * acc[i, 1] + acc[i, 2] * acc[i, 2]
+        if not (math.isfinite(s) and math.isfinite(t)):
+            bad += 1
+        v2 = max(v2, s)
+        a2 = max(a2, t)
+    if bad > 0:
+        return math.nan, math.nan
+    return math.sqrt(v2), math.sqrt(a2)
+
+
+@njit(parallel=True, cache=True)
+def kick(v, acc, dt, out):
+    """out = v + dt acc (out may be v)."""
+    for i in prange(v.shape[0]):
+        for c in range(3):
+            out[i, c] = v[i, c] + dt * acc[i, c]
+
+
+@njit(parallel=True, cache=True)
+def drift(x, v, dt):
+    """x += dt v."""
+    for i in prange(x.shape[0]):
+        for c in range(3):
+            x[i, c] += dt * v[i, c]
+
+
+@njit(parallel=True, cache=True)
+def add_into(acc, other):
+    """acc += other for (n, 3) arrays."""
+    for i in prange(acc.shape[0]):
+        for c in range(3):
+            acc[i, c] += other[i, c]
+
+
+@njit(parallel=True, cache=True)
+def min_ratio(rho, eta):
+    """min_i rho_i / eta_i over particles with eta > 0 (inf if none) [s/m^2]."""
+    best = math.inf
+    for i in prange(rho.shape[0]):
+        if eta[i] > 0.0:
+            best = min(best, rho[i] / eta[i])
+    return best

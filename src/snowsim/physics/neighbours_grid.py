@@ -1,0 +1,182 @@
+"""Uniform-grid neighbour search with a parallel counting sort.
+
+The grid has cell size ``h`` (the support radius) over the domain box; a
+particle outside the box is clamped into the nearest boundary cell, which keeps
+the search exact (it only makes that cell fuller).  Each step:
+
+1. ``assign_cells``: linear cell index of every particle;
+2. ``counting_sort``: a stable, chunk-parallel counting sort giving the
+   permutation into cell order and ``cell_start`` (particles of cell c are
+   ``cell_start[c] : cell_start[c+1]`` once permuted);
+3. the caller permutes every per-particle array into that order (memory then
+   follows the grid, which is what makes the neighbour loops fast);
+4. ``count_neighbours`` / ``fill_neighbours``: a CSR neighbour list
+   (``nbr_start[i] : nbr_start[i+1]`` indexes ``nbr``), self included, of all
+   j with ``|x_i - x_j| < h``, found in the 27 cells around i.  For each of the
+   9 (dy, dz) rows the three x-cells are contiguous in memory, so one range.
+"""
+
+import numpy as np
+from numba import get_num_threads, njit, prange
+
+
+@njit(inline="always", cache=True)
+def _cell_axis(xa, lo, inv_cell, n):
+    c = int(np.floor((xa - lo) * inv_cell))
+    if c < 0:
+        return 0
+    if c >= n:
+        return n - 1
+    return c
+
+
+@njit(parallel=True, cache=True)
+def assign_cells(x, lo, inv_cell, dims, cell_of):
+    """cell_of[i] = linear index (z-major) of the cell holding particle i."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for i in prange(x.shape[0]):
+        cx = _cell_axis(x[i, 0], lo[0], inv_cell, nx)
+        cy = _cell_axis(x[i, 1], lo[1], inv_cell, ny)
+        cz = _cell_axis(x[i, 2], lo[2], inv_cell, nz)
+        cell_of[i] = (cz * ny + cy) * nx + cx
+
+
+@njit(parallel=True, cache=True)
+def counting_sort(cell_of, counts, cell_start, perm):
+    """Stable counting sort of particles by cell, parallel over particle chunks.
+
+    counts: scratch, shape (nchunks, ncells) int64; cell_start: out, (ncells+1,);
+    perm: out, (n,): perm[k] = old index of the particle that goes to slot k.
+    """
+    n = cell_of.shape[0]
+    nchunks, ncells = counts.shape
+    size = (n + nchunks - 1) // nchunks
+    for c in prange(nchunks):
+        row = counts[c]
+        row[:] = 0
+        for i in range(c * size, min(n, (c + 1) * size)):
+            row[cell_of[i]] += 1
+    # exclusive prefix over (cell, chunk): chunk c's particles of cell k start at counts[c, k]
+    total = 0
+    for k in range(ncells):
+        cell_start[k] = total
+        for c in range(nchunks):
+            cnt = counts[c, k]
+            counts[c, k] = total
+            total += cnt
+    cell_start[ncells] = total
+    for c in prange(nchunks):
+        row = counts[c]
+        for i in range(c * size, min(n, (c + 1) * size)):
+            k = cell_of[i]
+            perm[row[k]] = i
+            row[k] += 1
+
+
+@njit(parallel=True, cache=True)
+def permute_rows(src, perm, dst):
+    """dst[k] = src[perm[k]] for a 1-D or 2-D array (rows permuted)."""
+    for k in prange(perm.shape[0]):
+        dst[k] = src[perm[k]]
+
+
+@njit(inline="always", cache=True)
+def _row_range(cell_start, base, cx, nx):
+    x0 = cx - 1 if cx > 0 else 0
+    x1 = cx + 1 if cx < nx - 1 else nx - 1
+    return cell_start[base + x0], cell_start[base + x1 + 1]
+
+
+@njit(parallel=True, cache=True)
+def count_neighbours(x, cell_start, lo, inv_cell, dims, h2, nbr_count):
+    """nbr_count[i] = number of j (self included) with |x_i - x_j|^2 < h2."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for i in prange(x.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        cx = _cell_axis(xi, lo[0], inv_cell, nx)
+        cy = _cell_axis(yi, lo[1], inv_cell, ny)
+        cz = _cell_axis(zi, lo[2], inv_cell, nz)
+        cnt = 0
+        for z in range(max(cz - 1, 0), min(cz + 2, nz)):
+            for y in range(max(cy - 1, 0), min(cy + 2, ny)):
+                a, b = _row_range(cell_start, (z * ny + y) * nx, cx, nx)
+                for j in range(a, b):
+                    dx = xi - x[j, 0]
+                    dy = yi - x[j, 1]
+                    dz = zi - x[j, 2]
+                    if dx * dx + dy * dy + dz * dz < h2:
+                        cnt += 1
+        nbr_count[i] = cnt
+
+
+@njit(cache=True)
+def exclusive_scan(count, start):
+    """start[0] = 0, start[i+1] = start[i] + count[i]; returns the total."""
+    total = 0
+    start[0] = 0
+    for i in range(count.shape[0]):
+        total += count[i]
+        start[i + 1] = total
+    return total
+
+
+@njit(parallel=True, cache=True)
+def fill_neighbours(x, cell_start, lo, inv_cell, dims, h2, nbr_start, nbr):
+    """Write the neighbour indices of i into nbr[nbr_start[i]:nbr_start[i+1]]."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for i in prange(x.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        cx = _cell_axis(xi, lo[0], inv_cell, nx)
+        cy = _cell_axis(yi, lo[1], inv_cell, ny)
+        cz = _cell_axis(zi, lo[2], inv_cell, nz)
+        k = nbr_start[i]
+        for z in range(max(cz - 1, 0), min(cz + 2, nz)):
+            for y in range(max(cy - 1, 0), min(cy + 2, ny)):
+                a, b = _row_range(cell_start, (z * ny + y) * nx, cx, nx)
+                for j in range(a, b):
+                    dx = xi - x[j, 0]
+                    dy = yi - x[j, 1]
+                    dz = zi - x[j, 2]
+                    if dx * dx + dy * dy + dz * dz < h2:
+                        nbr[k] = j
+                        k += 1
+
+
+class NeighbourGrid:
+    """Buffers of the grid search, allocated once and reused every step.
+
+    lo: lower corner of the grid [m], shape (3,); cell: cell size = h [m];
+    dims: cells per axis, shape (3,) int64.
+    """
+
+    def __init__(self, lo, hi, h, n, dtype):
+        self.lo = np.asarray(lo, dtype=dtype)
+        self.h = float(h)
+        self.inv_cell = dtype(1.0 / h)
+        ext = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
+        self.dims = np.maximum(1, np.ceil(ext / h).astype(np.int64))
+        ncells = int(np.prod(self.dims))
+        self.nchunks = max(1, get_num_threads())
+        self.counts = np.zeros((self.nchunks, ncells), dtype=np.int64)
+        self.cell_start = np.zeros(ncells + 1, dtype=np.int64)
+        self.cell_of = np.zeros(n, dtype=np.int64)
+        self.perm = np.zeros(n, dtype=np.int64)
+        self.nbr_count = np.zeros(n, dtype=np.int64)
+        self.nbr_start = np.zeros(n + 1, dtype=np.int64)
+        self.nbr = np.zeros(max(40 * n, 1), dtype=np.int32)
+        self.h2 = dtype(h * h)
+
+    def sort(self, x):
+        """Compute the permutation into cell order (``self.perm``) for positions x."""
+        assign_cells(x, self.lo, self.inv_cell, self.dims, self.cell_of)
+        counting_sort(self.cell_of, self.counts, self.cell_start, self.perm)
+        return self.perm
+
+    def build(self, x):
+        """Neighbour list of x, which must already be in cell order (after ``sort``)."""
+        count_neighbours(x, self.cell_start, self.lo, self.inv_cell, self.dims, self.h2, self.nbr_count)
+        total = exclusive_scan(self.nbr_count, self.nbr_start)
+        if total > self.nbr.shape[0]:
+            self.nbr = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
+        fill_neighbours(x, self.cell_start, self.lo, self.inv_cell, self.dims, self.h2, self.nbr_start, self.nbr)
+        return self.nbr_start, self.nbr

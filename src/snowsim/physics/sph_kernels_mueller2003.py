@@ -1,0 +1,81 @@
+"""Smoothing kernels of Müller, Charypar & Gross 2003 (SCA), eq. (20)-(22).
+
+All kernels vanish for r >= h.  With ``r = |x_i - x_j|``:
+
+* poly6          ``W(r, h)      = 315 / (64 pi h^9) (h^2 - r^2)^3``      (density, sintering W)
+* spiky gradient ``grad W(r, h) = -45 / (pi h^6) (h - r)^2 r_hat``        (pressure, eq. 3, eq. 6)
+* viscosity Laplacian ``lap W(r, h) = 45 / (pi h^6) (h - r)``            (heat conduction, eq. 9)
+
+The device functions take ``r^2`` or ``r`` and the precomputed constants so the
+inner loops do no divisions by ``pi``.
+"""
+
+import math
+
+from numba import njit, prange
+
+
+def poly6_coef(h: float) -> float:
+    """Normalisation 315 / (64 pi h^9) of the poly6 kernel [1/m^3 / m^6]."""
+    return 315.0 / (64.0 * math.pi * h**9)
+
+
+def spiky_grad_coef(h: float) -> float:
+    """Factor 45 / (pi h^6) of the spiky kernel gradient (sign applied in the function)."""
+    return 45.0 / (math.pi * h**6)
+
+
+def visc_lap_coef(h: float) -> float:
+    """Factor 45 / (pi h^6) of the viscosity kernel Laplacian."""
+    return 45.0 / (math.pi * h**6)
+
+
+@njit(inline="always", cache=True)
+def w_poly6(r2, h2, coef):
+    """poly6 W for squared distance ``r2``: coef (h^2 - r^2)^3, 0 beyond h."""
+    if r2 >= h2:
+        return 0.0
+    d = h2 - r2
+    return coef * d * d * d
+
+
+@njit(inline="always", cache=True)
+def spiky_grad_scale(r, h, coef):
+    """Scalar s with grad_i W_spiky(x_i - x_j) = s * (x_i - x_j).
+
+    s = -coef (h - r)^2 / r for 0 < r < h, else 0 (the gradient at r = 0 is
+    undefined and taken as 0: a particle exerts no force on itself).
+    """
+    if r >= h or r <= 0.0:
+        return 0.0
+    d = h - r
+    return -coef * d * d / r
+
+
+@njit(inline="always", cache=True)
+def visc_laplacian(r, h, coef):
+    """Viscosity-kernel Laplacian coef (h - r), 0 beyond h."""
+    if r >= h:
+        return 0.0
+    return coef * (h - r)
+
+
+@njit(parallel=True, cache=True)
+def pair_gradients(x, m, rho, nbr_start, nbr, h, grad_coef, grad_w):
+    """grad_w[k] = V_j grad_i W_spiky(x_i - x_j, h) for neighbour pair k = (i, j) [1/m].
+
+    V_j = m_j / rho_j.  Computed once per step and shared by the pressure force,
+    the velocity gradient (6) and the stress divergence (3).
+    """
+    for i in prange(x.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            c = m[j] / rho[j] * spiky_grad_scale(r, h, grad_coef)
+            grad_w[k, 0] = c * dx
+            grad_w[k, 1] = c * dy
+            grad_w[k, 2] = c * dz

@@ -1,0 +1,308 @@
+"""Herschel-Bulkley viscosity, paper eq. (3)-(6), with named yield models.
+
+Velocity gradient, eq. (6) (SPH gradient of v, spiky kernel)::
+
+    (grad v)_i[a, b] = sum_j V_j (v_j - v_i)[a] (grad W_ij)[b],   V_j = m_j / rho_j
+
+Rate of strain D = grad v + grad v^T (= 2 S of eq. 5), shear rate
+``gamma = sqrt(D:D / 2)`` (equal to dv_x/dy in simple shear), stress
+``tau = eta_eff(gamma) D`` with the effective viscosity of the yield model:
+
+* ``papanastasiou`` (default, Papanastasiou 1987)::
+
+      eta = mu gamma^(n-1) + tau_0 (1 - exp(-m gamma)) / gamma
+
+* ``biviscous``: ``eta = mu gamma^(n-1) + tau_0 / gamma`` (plain Herschel-Bulkley)
+* ``paper``: eq. (4) read literally: ``eta = mu gamma^(n-1) + tau_0 / gamma``
+  where the material has yielded (``mu gamma^n > tau_0``), else ``eta = 0``
+  (no stress at all below yield: unyielded snow flows inviscidly).
+
+Every model is capped, ``eta <= eta_max``, so the operator stays bounded.  With
+this convention mu [Pa s^n], n and tau_0 [Pa] are the rheometer values: in
+simple shear |tau| = mu gamma^n + tau_0 above yield.
+
+Stress divergence, eq. (3), symmetrised like the pressure force::
+
+    f_i = sum_j V_j (tau_i + tau_j) . grad W_ij           [N/m^3]
+
+This is the exact negative adjoint of the gradient (6) in the V-weighted inner
+product, so sum_i V_i f_i . v_i = -1/2 sum_i V_i eta_i D_i:D_i <= 0 (it only
+dissipates) and the pair forces are antisymmetric (linear momentum conserved).
+Eq. (3) as printed has (tau_i + tau_j)/2, which estimates div(tau)/2; we drop
+the 1/2 so that mu means what it means in a rheometer (docs/physics.md).
+
+Time integration: explicit (time step limited by eta) or backward Euler,
+``(m_i/dt) v_i - V_i f_i(v) = (m_i/dt) v*_i`` with eta lagged from the start of
+the step, solved by Jacobi-preconditioned conjugate gradients: the operator is
+symmetric positive definite, so the solve converges for any eta and dt.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+GAMMA_FLOOR = 1e-12
+"""Shear rates below this [1/s] are treated as this (avoids 0/0)."""
+
+
+@njit(parallel=True, cache=True)
+def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
+    """gradv[i] = (grad v)_i = sum_j (v_j - v_i) (x) V_j grad W_ij, row-major 3x3 as 9 [1/s], eq. (6).
+
+    grad_w: V_j grad W_ij per neighbour pair (``sph_kernels_mueller2003.pair_gradients``).
+    """
+    for i in prange(v.shape[0]):
+        ux, uy, uz = v[i, 0], v[i, 1], v[i, 2]
+        g00 = 0.0
+        g01 = 0.0
+        g02 = 0.0
+        g10 = 0.0
+        g11 = 0.0
+        g12 = 0.0
+        g20 = 0.0
+        g21 = 0.0
+        g22 = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            gx = grad_w[k, 0]
+            gy = grad_w[k, 1]
+            gz = grad_w[k, 2]
+            wx = v[j, 0] - ux
+            wy = v[j, 1] - uy
+            wz = v[j, 2] - uz
+            g00 += wx * gx
+            g01 += wx * gy
+            g02 += wx * gz
+            g10 += wy * gx
+            g11 += wy * gy
+            g12 += wy * gz
+            g20 += wz * gx
+            g21 += wz * gy
+            g22 += wz * gz
+        gradv[i, 0] = g00
+        gradv[i, 1] = g01
+        gradv[i, 2] = g02
+        gradv[i, 3] = g10
+        gradv[i, 4] = g11
+        gradv[i, 5] = g12
+        gradv[i, 6] = g20
+        gradv[i, 7] = g21
+        gradv[i, 8] = g22
+
+
+@njit(inline="always", cache=True)
+def shear_rate(g):
+    """gamma = sqrt(D:D / 2) with D = G + G^T, for one flattened 3x3 G [1/s]."""
+    dxx = 2.0 * g[0]
+    dyy = 2.0 * g[4]
+    dzz = 2.0 * g[8]
+    dxy = g[1] + g[3]
+    dxz = g[2] + g[6]
+    dyz = g[5] + g[7]
+    dd = dxx * dxx + dyy * dyy + dzz * dzz + 2.0 * (dxy * dxy + dxz * dxz + dyz * dyz)
+    return math.sqrt(0.5 * dd)
+
+
+@njit(parallel=True, cache=True)
+def eta_papanastasiou(gradv, mu, n, tau0, m_reg, eta_max, eta):
+    """eta = mu gamma^(n-1) + tau_0 (1 - e^(-m gamma)) / gamma, capped [Pa s]."""
+    for i in prange(gradv.shape[0]):
+        gam = max(shear_rate(gradv[i]), GAMMA_FLOOR)
+        e = mu * gam ** (n - 1.0) + tau0 * (-math.expm1(-m_reg * gam)) / gam
+        eta[i] = min(e, eta_max)
+
+
+@njit(parallel=True, cache=True)
+def eta_biviscous(gradv, mu, n, tau0, m_reg, eta_max, eta):
+    """eta = min(mu gamma^(n-1) + tau_0 / gamma, eta_max) [Pa s] (m_reg unused)."""
+    for i in prange(gradv.shape[0]):
+        gam = max(shear_rate(gradv[i]), GAMMA_FLOOR)
+        eta[i] = min(mu * gam ** (n - 1.0) + tau0 / gam, eta_max)
+
+
+@njit(parallel=True, cache=True)
+def eta_paper(gradv, mu, n, tau0, m_reg, eta_max, eta):
+    """Literal eq. (4): HB viscosity where mu gamma^n > tau_0, else 0 [Pa s]."""
+    for i in prange(gradv.shape[0]):
+        gam = max(shear_rate(gradv[i]), GAMMA_FLOOR)
+        if mu * gam**n > tau0:
+            eta[i] = min(mu * gam ** (n - 1.0) + tau0 / gam, eta_max)
+        else:
+            eta[i] = 0.0
+
+
+YIELD_MODELS = {
+    "papanastasiou": eta_papanastasiou,
+    "biviscous": eta_biviscous,
+    "paper": eta_paper,
+}
+"""Yield models by scene name -> effective-viscosity kernel."""
+
+
+@njit(parallel=True, cache=True)
+def viscous_stress(gradv, eta, tau):
+    """tau[i] = eta_i (G + G^T) as (xx, yy, zz, xy, xz, yz) [Pa]."""
+    for i in prange(gradv.shape[0]):
+        g = gradv[i]
+        e = eta[i]
+        tau[i, 0] = 2.0 * e * g[0]
+        tau[i, 1] = 2.0 * e * g[4]
+        tau[i, 2] = 2.0 * e * g[8]
+        tau[i, 3] = e * (g[1] + g[3])
+        tau[i, 4] = e * (g[2] + g[6])
+        tau[i, 5] = e * (g[5] + g[7])
+
+
+@njit(parallel=True, cache=True)
+def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
+    """out[i] = f_i / rho_i with f_i = sum_j (tau_i + tau_j) . V_j grad W_ij [m/s^2]."""
+    for i in prange(rho.shape[0]):
+        txx, tyy, tzz, txy, txz, tyz = tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            gx = grad_w[k, 0]
+            gy = grad_w[k, 1]
+            gz = grad_w[k, 2]
+            sxx = txx + tau[j, 0]
+            syy = tyy + tau[j, 1]
+            szz = tzz + tau[j, 2]
+            sxy = txy + tau[j, 3]
+            sxz = txz + tau[j, 4]
+            syz = tyz + tau[j, 5]
+            fx += sxx * gx + sxy * gy + sxz * gz
+            fy += sxy * gx + syy * gy + syz * gz
+            fz += sxz * gx + syz * gy + szz * gz
+        inv = 1.0 / rho[i]
+        out[i, 0] = fx * inv
+        out[i, 1] = fy * inv
+        out[i, 2] = fz * inv
+
+
+@njit(parallel=True, cache=True)
+def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, diag):
+    """Approximate diagonal of the implicit operator, for preconditioning:
+    d_i = m_i/dt + V_i sum_j (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j^2 / V_j."""
+    for i in prange(m.shape[0]):
+        acc = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            g2 = grad_w[k, 0] * grad_w[k, 0] + grad_w[k, 1] * grad_w[k, 1] + grad_w[k, 2] * grad_w[k, 2]
+            acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]
+        diag[i] = m[i] / dt + m[i] / rho[i] * acc * (2.0 / 3.0)
+
+
+@njit(parallel=True, cache=True)
+def operator_finish(m, u, a_visc, inv_dt, out):
+    """out_i = m_i (u_i / dt - a_visc_i): the implicit operator A u."""
+    for i in prange(u.shape[0]):
+        for c in range(3):
+            out[i, c] = m[i] * (u[i, c] * inv_dt - a_visc[i, c])
+
+
+@njit(parallel=True, cache=True)
+def cg_init(m, v_star, inv_dt, au, diag, r, z, p):
+    """r = b - A u with b = m v*/dt; z = p = r / d.  Returns (r.z, b.b/d)."""
+    rz = 0.0
+    bb = 0.0
+    for i in prange(r.shape[0]):
+        di = diag[i]
+        for c in range(3):
+            b = m[i] * v_star[i, c] * inv_dt
+            ri = b - au[i, c]
+            r[i, c] = ri
+            zi = ri / di
+            z[i, c] = zi
+            p[i, c] = zi
+            rz += ri * zi
+            bb += b * b / di
+    return rz, bb
+
+
+@njit(parallel=True, cache=True)
+def dot3(a, b):
+    """sum of a * b over an (n, 3) pair."""
+    acc = 0.0
+    for i in prange(a.shape[0]):
+        acc += a[i, 0] * b[i, 0] + a[i, 1] * b[i, 1] + a[i, 2] * b[i, 2]
+    return acc
+
+
+@njit(parallel=True, cache=True)
+def cg_update(alpha, p, ap, diag, u, r, z):
+    """u += alpha p; r -= alpha A p; z = r / d.  Returns r.z."""
+    rz = 0.0
+    for i in prange(u.shape[0]):
+        di = diag[i]
+        for c in range(3):
+            u[i, c] += alpha * p[i, c]
+            ri = r[i, c] - alpha * ap[i, c]
+            r[i, c] = ri
+            zi = ri / di
+            z[i, c] = zi
+            rz += ri * zi
+    return rz
+
+
+@njit(parallel=True, cache=True)
+def cg_direction(beta, z, p):
+    """p = z + beta p."""
+    for i in prange(p.shape[0]):
+        for c in range(3):
+            p[i, c] = z[i, c] + beta * p[i, c]
+
+
+class ImplicitViscosity:
+    """Backward-Euler viscosity solve; buffers allocated once.
+
+    Solves ``(m_i/dt) u_i - V_i f_i(u) = (m_i/dt) v*_i`` for u (the new
+    velocity) with eta fixed, by preconditioned conjugate gradients.
+    """
+
+    def __init__(self, n, dtype, tolerance, max_iterations):
+        z3 = lambda: np.zeros((n, 3), dtype=dtype)  # noqa: E731
+        self.r, self.z, self.p, self.ap, self.a_visc = z3(), z3(), z3(), z3(), z3()
+        self.gradv = np.zeros((n, 9), dtype=dtype)
+        self.tau = np.zeros((n, 6), dtype=dtype)
+        self.diag = np.zeros(n, dtype=dtype)
+        self.tol = float(tolerance)
+        self.max_iter = int(max_iterations)
+        self.last_iterations = 0
+        self.last_converged = True
+
+    def _apply(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, out):
+        velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
+        viscous_stress(self.gradv, eta, self.tau)
+        stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
+        operator_finish(m, u, self.a_visc, inv_dt, out)
+
+    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u):
+        """Overwrite u with the solution; v_star is the right-hand side velocity.
+
+        u on entry is the initial guess (v_star is a good one).  Returns the
+        iteration count; ``last_converged`` says whether the tolerance was met.
+        """
+        inv_dt = 1.0 / dt
+        jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, self.diag)
+        self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
+        rz, bb = cg_init(m, v_star, inv_dt, self.ap, self.diag, self.r, self.z, self.p)
+        # stop when the preconditioned residual has dropped by ``tol`` (relative to the
+        # initial residual, i.e. the viscous force at v*), or is negligible next to b
+        target = max((self.tol**2) * rz, 1e-14 * bb)
+        it = 0
+        while rz > target and it < self.max_iter:
+            self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
+            pap = dot3(self.p, self.ap)
+            if not pap > 0.0:
+                break
+            alpha = rz / pap
+            rz_new = cg_update(alpha, self.p, self.ap, self.diag, u, self.r, self.z)
+            cg_direction(rz_new / rz, self.z, self.p)
+            rz = rz_new
+            it += 1
+        self.last_iterations = it
+        self.last_converged = bool(rz <= target)
+        return it

@@ -1,0 +1,83 @@
+"""Contact between particles and the domain walls, Bell, Yu & Mucha 2005 (SPEC eq. 7).
+
+A particle of radius r at distance d from a wall plane, with the wall's
+inward normal n, overlaps by ``xi = max(0, r - d)`` and feels
+
+* repulsion ``f_n = k_r xi n``,
+* damping   ``f_d = -k_d (v . n) n``, with ``k_d = 2 zeta sqrt(k_r m)``,
+* friction  ``f_u = -min(mu_f |f_n + f_d|, k_t |v_t|) v_t / |v_t|``,
+  ``k_t = 2 zeta_t sqrt(k_r m)``, v_t the tangential velocity.
+
+The normal part ``k_r xi - k_d v.n`` is clamped at 0 so a wall pushes but never
+pulls (damping alone would glue a separating particle to the wall).  The same
+pair law with an object particle as the partner is the snow-object coupling of
+a later module.
+
+``project_into_box`` is a safety net applied after the position update: a
+particle that still ended up beyond a walled face is put back on the face with
+its outward velocity removed.  The number of such corrections is counted in
+the run summary; in a healthy run it stays 0.
+"""
+
+import math
+
+from numba import njit, prange
+
+
+@njit(parallel=True, cache=True)
+def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, zeta_t, acc):
+    """acc[i] += (f_n + f_d + f_u) / m_i summed over the walled faces [m/s^2].
+
+    walled: shape (6,), 1 where face (x-, x+, y-, y+, z-, z+) is a wall.
+    """
+    for i in prange(x.shape[0]):
+        mi = m[i]
+        kd = 2.0 * zeta * math.sqrt(k_r * mi)
+        kt = 2.0 * zeta_t * math.sqrt(k_r * mi)
+        for face in range(6):
+            if walled[face] == 0:
+                continue
+            a = face // 2
+            if face % 2 == 0:
+                sign = 1.0
+                d = x[i, a] - lo[a]
+            else:
+                sign = -1.0
+                d = hi[a] - x[i, a]
+            xi = radius - d
+            if xi <= 0.0:
+                continue
+            vn = v[i, a] * sign
+            fn = k_r * xi - kd * vn
+            if fn < 0.0:
+                fn = 0.0
+            # tangential velocity: the two components other than axis a
+            b = (a + 1) % 3
+            c = (a + 2) % 3
+            vb = v[i, b]
+            vc = v[i, c]
+            vt = math.sqrt(vb * vb + vc * vc)
+            acc[i, a] += sign * fn / mi
+            if vt > 0.0:
+                ft = min(mu_f * fn, kt * vt)
+                acc[i, b] -= ft * vb / (vt * mi)
+                acc[i, c] -= ft * vc / (vt * mi)
+
+
+@njit(parallel=True, cache=True)
+def project_into_box(x, v, lo, hi, walled, flags):
+    """Put particles beyond a walled face back on it; flags[i] = 1 where done."""
+    for i in prange(x.shape[0]):
+        hit = 0
+        for a in range(3):
+            if walled[2 * a] != 0 and x[i, a] < lo[a]:
+                x[i, a] = lo[a]
+                if v[i, a] < 0.0:
+                    v[i, a] = 0.0
+                hit = 1
+            if walled[2 * a + 1] != 0 and x[i, a] > hi[a]:
+                x[i, a] = hi[a]
+                if v[i, a] > 0.0:
+                    v[i, a] = 0.0
+                hit = 1
+        flags[i] = hit

@@ -1,0 +1,50 @@
+"""A dependency-free progress display for long runs (stderr).
+
+On a terminal it redraws one line; otherwise (logs, CI) it prints a line about
+every 10% of the frames.
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+def _hms(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+class Progress:
+    """frame k/N, simulated time, steps/s and ETA."""
+
+    def __init__(self, total: int, enabled: bool = True, stream=None):
+        self.total = max(total, 1)
+        self.enabled = enabled
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last_decile = -1
+        self._drawn = False
+
+    def update(self, k: int, sim_time: float, steps_per_s: float, elapsed: float):
+        if not self.enabled:
+            return
+        frac = k / self.total
+        eta = elapsed / frac - elapsed if frac > 0 else 0.0
+        width = 24
+        bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
+        line = (f"[{bar}] frame {k}/{self.total}  t = {sim_time:.4f} s  "
+                f"{steps_per_s:,.0f} steps/s  elapsed {_hms(elapsed)}  ETA {_hms(eta)}")
+        if self.tty:
+            self.stream.write("\r" + line)
+            self._drawn = True
+        else:
+            decile = int(10 * frac)
+            if decile != self._last_decile:
+                self._last_decile = decile
+                self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def close(self):
+        if self.enabled and self.tty and self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()

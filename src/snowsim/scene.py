@@ -1,0 +1,286 @@
+"""Loading and validating scene files (TOML), and the built-in scenes.
+
+Every problem with a scene is reported as a :class:`SceneError` that names the
+file, the field and what is allowed; the CLI turns it into one line on stderr
+and exit code 2.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from . import schema
+from .schema import REQUIRED, Field, Section, TableArray
+
+MAX_PARTICLES = 50_000_000
+"""Largest particle count a scene may ask for."""
+
+MAX_GRID_CELLS = 200_000_000
+"""Largest neighbour grid (domain volume / h^3) a scene may ask for."""
+
+
+class SceneError(ValueError):
+    """A scene file is malformed: ``file: field: message``."""
+
+    def __init__(self, file: str, field: str, message: str):
+        self.file, self.field, self.message = file, field, message
+        super().__init__(f"{file}: {field}: {message}" if field else f"{file}: {message}")
+
+
+@dataclass
+class Scene:
+    """A validated scene with every default filled in.
+
+    config: the resolved scene as nested dicts (same layout as the TOML file).
+    source: where it came from (a path, or ``builtin:NAME``).
+    """
+
+    config: dict
+    source: str
+
+    @property
+    def name(self) -> str:
+        return self.config["name"]
+
+    def to_toml(self) -> str:
+        """The resolved scene as TOML (can be loaded again to reproduce the run)."""
+        header = f"# resolved snowsim scene (source: {self.source}); every default filled in\n"
+        return header + tomli_w.dumps(self.config)
+
+    def particle_count(self) -> int:
+        return sum(len(region_points(r, self.config["snow"]["spacing"])) for r in self.config["regions"])
+
+
+# --------------------------------------------------------------------------
+# Built-in scenes
+# --------------------------------------------------------------------------
+
+def builtin_scenes() -> dict[str, str]:
+    """Built-in scene names mapped to their one-line descriptions."""
+    out = {}
+    for p in sorted(resources.files("snowsim.scenes").iterdir(), key=lambda p: p.name):
+        if p.name.endswith(".toml"):
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+            out[p.name[:-5]] = data.get("description", "")
+    return out
+
+
+def _builtin_text(name: str) -> str | None:
+    p = resources.files("snowsim.scenes").joinpath(name + ".toml")
+    return p.read_text(encoding="utf-8") if p.is_file() else None
+
+
+# --------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------
+
+def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
+    """Load a scene from a TOML file path or a built-in scene name.
+
+    overrides: nested dict merged over the file before validation, e.g.
+    ``{"simulation": {"duration": 0.1}}``.
+    Raises :class:`SceneError` on any problem.
+    """
+    src = str(source)
+    path = Path(src)
+    if path.is_file():
+        label = src
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise SceneError(label, "", f"cannot read the file ({e})") from None
+        origin = str(path.resolve())
+    else:
+        text = _builtin_text(src) if "/" not in src and not src.endswith(".toml") else None
+        if text is None:
+            names = ", ".join(builtin_scenes())
+            if path.exists():
+                raise SceneError(src, "", "is not a regular file")
+            raise SceneError(src, "", f"no such scene file or built-in scene (built-ins: {names})")
+        label = f"builtin:{src}"
+        origin = label
+    return parse_scene(text, label, overrides, origin=origin)
+
+
+def parse_scene(text: str, label: str = "<string>", overrides: dict | None = None, origin: str | None = None) -> Scene:
+    """Parse and validate scene TOML text; ``label`` names it in errors."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(label, "", f"not valid TOML: {e}") from None
+    if overrides:
+        raw = _merge(raw, overrides)
+    return Scene(validate(raw, label), origin or label)
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+# --------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------
+
+def validate(raw: Any, file: str) -> dict:
+    """Check ``raw`` against :data:`schema.SCENE`; return it with defaults filled in."""
+    cfg = _section(raw, schema.SCENE, "", file)
+    _cross_checks(cfg, file)
+    return cfg
+
+
+def _section(raw: Any, sec: Section, path: str, file: str) -> dict:
+    where = path.rstrip(".") or "(top level)"
+    if not isinstance(raw, dict):
+        raise SceneError(file, where, f"must be a table, got {_typename(raw)}")
+    for key in raw:
+        if key not in sec.fields:
+            close = difflib.get_close_matches(str(key), list(sec.fields), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            allowed = ", ".join(sec.fields)
+            raise SceneError(file, path + str(key), f"unknown key{hint}; allowed keys here: {allowed}")
+    out = {}
+    for key, f in sec.fields.items():
+        name = path + key
+        if isinstance(f, Section):
+            out[key] = _section(raw.get(key, {}), f, name + ".", file)
+        elif isinstance(f, TableArray):
+            items = raw.get(key, [])
+            if not isinstance(items, list):
+                raise SceneError(file, name, f"must be an array of tables ([[{key}]]), got {_typename(items)}")
+            if len(items) < f.min_items:
+                raise SceneError(file, name, f"at least {f.min_items} [[{key}]] table(s) required, got {len(items)}")
+            out[key] = [_section(it, f.item, f"{name}[{i}].", file) for i, it in enumerate(items)]
+        elif key in raw:
+            out[key] = _value(raw[key], f, name, file)
+        elif f.default is REQUIRED:
+            raise SceneError(file, name, f"required key is missing ({f.kind}{_unit(f)}, {f.range_text()})")
+        else:
+            out[key] = schema._copy(f.default)
+    return out
+
+
+def _unit(f: Field) -> str:
+    return f" [{f.unit}]" if f.unit else ""
+
+
+def _typename(v: Any) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "an array", dict: "a table"}.get(type(v), type(v).__name__)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_range(x: float, f: Field, name: str, file: str):
+    if not math.isfinite(x):
+        raise SceneError(file, name, f"must be finite, got {x!r} (allowed: {f.range_text()}{_unit(f)})")
+    bad = (f.lo is not None and (x < f.lo or (f.lo_open and x == f.lo))) or (
+        f.hi is not None and (x > f.hi or (f.hi_open and x == f.hi)))
+    if bad:
+        raise SceneError(file, name, f"out of range: got {x!r}, allowed {f.range_text()}{_unit(f)}")
+
+
+def _value(v: Any, f: Field, name: str, file: str):
+    k = f.kind
+    if k == "float":
+        if not _is_number(v):
+            raise SceneError(file, name, f"must be a number{_unit(f)} ({f.range_text()}), got {_typename(v)}")
+        _check_range(float(v), f, name, file)
+        return float(v)
+    if k == "int":
+        if isinstance(v, float) and v.is_integer():
+            v = int(v)
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise SceneError(file, name, f"must be an integer ({f.range_text()}), got {_typename(v)}")
+        _check_range(v, f, name, file)
+        return v
+    if k == "bool":
+        if not isinstance(v, bool):
+            raise SceneError(file, name, f"must be true or false, got {_typename(v)}")
+        return v
+    if k == "str":
+        if not isinstance(v, str):
+            raise SceneError(file, name, f"must be a string, got {_typename(v)}")
+        return v
+    if k == "vec3":
+        if not isinstance(v, list) or len(v) != 3 or not all(_is_number(c) for c in v):
+            raise SceneError(file, name, f"must be an array of 3 numbers{_unit(f)}, got {_typename(v)} {v!r}")
+        for i, c in enumerate(v):
+            _check_range(float(c), f, f"{name}[{i}]", file)
+        return [float(c) for c in v]
+    if k == "choice":
+        if not isinstance(v, str) or v not in f.choices:
+            raise SceneError(file, name, f"must be {f.range_text()}, got {v!r}")
+        return v
+    if k == "choices":
+        if not isinstance(v, list) or not all(isinstance(c, str) and c in f.choices for c in v):
+            raise SceneError(file, name, f"must be an array of strings, each {f.range_text()}; got {v!r}")
+        if len(set(v)) != len(v):
+            raise SceneError(file, name, f"lists a face twice: {v!r}")
+        return list(v)
+    raise AssertionError(k)  # pragma: no cover
+
+
+def _cross_checks(cfg: dict, file: str):
+    sim, dom, snow = cfg["simulation"], cfg["domain"], cfg["snow"]
+    if sim["dt_min"] > sim["dt_max"]:
+        raise SceneError(file, "simulation.dt_min", f"must be <= simulation.dt_max ({sim['dt_max']!r}), got {sim['dt_min']!r}")
+    lo, hi = dom["min"], dom["max"]
+    h = snow["spacing"] * snow["smoothing_ratio"]
+    for a in range(3):
+        if not hi[a] - lo[a] >= 2 * h:
+            raise SceneError(file, f"domain.max[{a}]", f"must exceed domain.min[{a}] ({lo[a]!r}) by at least two "
+                             f"support radii h = {h:g} m, got {hi[a]!r}")
+    cells = math.prod(math.ceil((hi[a] - lo[a]) / h) + 2 for a in range(3))
+    if cells > MAX_GRID_CELLS:
+        raise SceneError(file, "domain", f"the neighbour grid would have {cells} cells (domain volume / h^3); at most "
+                         f"{MAX_GRID_CELLS} allowed: shrink the domain or raise snow.spacing")
+    total = 0
+    eps = 1e-9 * max(1.0, max(abs(c) for c in lo + hi))
+    for i, r in enumerate(cfg["regions"]):
+        name = f"regions[{i}]"
+        for a in range(3):
+            if not r["max"][a] > r["min"][a]:
+                raise SceneError(file, f"{name}.max[{a}]", f"must be greater than {name}.min[{a}] ({r['min'][a]!r}), got {r['max'][a]!r}")
+            if r["min"][a] < lo[a] - eps or r["max"][a] > hi[a] + eps:
+                raise SceneError(file, name, f"box {r['min']}..{r['max']} must lie inside the domain {lo}..{hi}")
+        count = len(region_points(r, snow["spacing"]))
+        if count == 0:
+            raise SceneError(file, name, f"holds no particle at spacing {snow['spacing']:g} m (box thinner than the spacing)")
+        total += count
+        if total > MAX_PARTICLES:
+            raise SceneError(file, "regions", f"more than {MAX_PARTICLES} particles requested; raise snow.spacing")
+
+
+def region_points(region: dict, spacing: float):
+    """Lattice points of a box region: centres of the cells of size ``spacing``
+    that fit inside the box (a box of side L holds floor(L/s + 1e-6) points a side)."""
+    import numpy as np
+
+    lo = np.asarray(region["min"], dtype=np.float64)
+    hi = np.asarray(region["max"], dtype=np.float64)
+    n = np.floor((hi - lo) / spacing + 1e-6).astype(np.int64)
+    if np.any(n <= 0):
+        return np.zeros((0, 3))
+    if int(np.prod(n)) > MAX_PARTICLES:
+        return np.zeros((MAX_PARTICLES + 1, 0))  # only its length is used by the check
+    # centre the lattice inside the box
+    off = lo + 0.5 * ((hi - lo) - n * spacing) + 0.5 * spacing
+    axes = [off[a] + spacing * np.arange(n[a]) for a in range(3)]
+    g = np.meshgrid(*axes, indexing="ij")
+    return np.stack([c.ravel() for c in g], axis=1)

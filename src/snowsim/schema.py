@@ -1,0 +1,332 @@
+"""The scene-file format: every key, its type, unit, default and allowed range.
+
+This table is the single source of truth for the scene format.  Validation
+(:mod:`snowsim.scene`), the resolved scene written into every output folder,
+the JSON schema checked in at ``snowsim/scene.schema.json`` and the reference
+page ``docs/scene-format.md`` are all derived from it.
+
+Units are SI throughout, temperatures in °C.  A key with ``default=REQUIRED``
+must be given in the scene file; every other key may be left out and is filled
+in with its default (listed here, one comment per key).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+REQUIRED = object()
+"""Marker: the key has no default and must be given."""
+
+WALL_FACES = ("x-", "x+", "y-", "y+", "z-", "z+")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One scalar/vector key of the scene format.
+
+    kind: ``"float"``, ``"int"``, ``"bool"``, ``"str"``, ``"vec3"`` (three
+    numbers), ``"choice"`` (one string of ``choices``) or ``"choices"`` (a list
+    of distinct strings of ``choices``).
+    """
+
+    kind: str
+    default: Any
+    doc: str
+    unit: str = ""
+    lo: float | None = None  # lower bound
+    hi: float | None = None  # upper bound
+    lo_open: bool = False  # lower bound excluded
+    hi_open: bool = False  # upper bound excluded
+    choices: tuple[str, ...] = ()
+
+    def range_text(self) -> str:
+        """Human-readable allowed range, e.g. ``"> 0"`` or ``"in [0, 1]"``."""
+        if self.kind in ("choice", "choices"):
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        lo, hi = self.lo, self.hi
+        if lo is not None and hi is not None:
+            lb = "(" if self.lo_open else "["
+            rb = ")" if self.hi_open else "]"
+            return f"in {lb}{_num(lo)}, {_num(hi)}{rb}"
+        if lo is not None:
+            return ("> " if self.lo_open else ">= ") + _num(lo)
+        if hi is not None:
+            return ("< " if self.hi_open else "<= ") + _num(hi)
+        return "any finite value"
+
+
+@dataclass(frozen=True)
+class Section:
+    """A TOML table: named fields and sub-sections."""
+
+    doc: str
+    fields: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TableArray:
+    """A TOML array of tables (``[[name]]``), each validated by ``item``."""
+
+    doc: str
+    item: Section
+    min_items: int = 0
+
+
+def _num(x: float) -> str:
+    return repr(int(x)) if float(x).is_integer() and abs(x) < 1e15 else repr(x)
+
+
+def _pos(doc, default, unit="", hi=None):
+    return Field("float", default, doc, unit, lo=0.0, lo_open=True, hi=hi)
+
+
+def _nonneg(doc, default, unit="", hi=None):
+    return Field("float", default, doc, unit, lo=0.0, hi=hi)
+
+
+# --------------------------------------------------------------------------
+# The format.  Defaults live here and nowhere else.
+# --------------------------------------------------------------------------
+
+SIMULATION = Section(
+    "Run control: duration, output rate, time-step bounds, gravity, precision.",
+    {
+        # simulated time to run [s]
+        "duration": _pos("Simulated time to run.", 1.0, "s", hi=1e6),
+        # output frames per simulated second
+        "fps": _pos("Output frames per simulated second.", 30.0, "1/s", hi=1e5),
+        # upper bound of the adaptive time step [s]
+        "dt_max": _pos("Largest time step the adaptive stepper may take.", 1e-3, "s", hi=1.0),
+        # a step below this means the run has gone unstable: stop with an error [s]
+        "dt_min": _pos("Smallest time step allowed; a smaller required step stops the run as unstable.", 1e-7, "s", hi=1.0),
+        # Courant number: dt <= cfl * h / (c + |v|max)
+        "cfl": Field("float", 0.4, "Courant number: dt <= cfl * h / (c + |v|max).", "", lo=0.0, hi=1.0, lo_open=True),
+        # force limit: dt <= force_factor * sqrt(h / |a|max)
+        "force_factor": Field("float", 0.25, "Force limit: dt <= force_factor * sqrt(h / |a|max).", "", lo=0.0, hi=1.0, lo_open=True),
+        # contact limit: dt <= contact_factor * sqrt(m / k_r) (Bell-2005 springs)
+        "contact_factor": Field("float", 0.3, "Contact limit: dt <= contact_factor * sqrt(m / k_r) of the wall springs.", "", lo=0.0, hi=1.0, lo_open=True),
+        # viscous limit (explicit viscosity only): dt <= viscous_factor * rho0 h^2 / eta_max
+        "viscous_factor": Field("float", 0.1, "Explicit-viscosity limit: dt <= viscous_factor * rho0 * h^2 / eta_max (unused with implicit viscosity).", "", lo=0.0, hi=1.0, lo_open=True),
+        # gravitational acceleration [m/s^2]
+        "gravity": Field("vec3", [0.0, 0.0, -9.81], "Gravitational acceleration.", "m/s^2", lo=-1e4, hi=1e4),
+        # floating-point precision of the particle state
+        "precision": Field("choice", "float32", "Floating-point type of the particle state.", choices=("float32", "float64")),
+        # seed of the random generator (region jitter)
+        "seed": Field("int", 0, "Seed of the random generator (used by region jitter).", lo=0, hi=2**32 - 1),
+    },
+)
+
+WALL = Section(
+    "Bell-2005 contact springs between particles and the domain walls (SPEC eq. 7).",
+    {
+        # wall contact modulus E [Pa]; spring k_r = E * spacing [N/m]
+        "stiffness": _pos("Contact modulus E; the wall spring is k_r = E * spacing.", 4e4, "Pa", hi=1e12),
+        # normal damping as a fraction of critical, k_d = 2 zeta sqrt(k_r m)
+        "damping_ratio": _nonneg("Normal damping as a fraction of critical: k_d = 2 * zeta * sqrt(k_r * m).", 0.5, "", hi=10.0),
+        # Coulomb friction coefficient mu_f
+        "friction": _nonneg("Coulomb friction coefficient mu_f.", 0.6, "", hi=10.0),
+        # viscous tangential coefficient as a fraction of critical, k_t = 2 zeta_t sqrt(k_r m)
+        "tangential_damping_ratio": _nonneg("Tangential viscous coefficient as a fraction of critical: k_t = 2 * zeta_t * sqrt(k_r * m).", 1.0, "", hi=100.0),
+    },
+)
+
+DOMAIN = Section(
+    "The simulation box.  Its faces can be walls; particles never leave a walled face.",
+    {
+        # lower corner [m]
+        "min": Field("vec3", REQUIRED, "Lower corner of the domain box.", "m", lo=-1e4, hi=1e4),
+        # upper corner [m]
+        "max": Field("vec3", REQUIRED, "Upper corner of the domain box.", "m", lo=-1e4, hi=1e4),
+        # which faces are walls (a missing face is open: particles may leave through it)
+        "walls": Field("choices", list(WALL_FACES), "Faces of the box that are walls; the floor is 'z-'.", choices=WALL_FACES),
+        "wall": WALL,
+    },
+)
+
+VISCOSITY = Section(
+    "Herschel-Bulkley viscosity, paper eq. (3)-(6); see docs/physics.md.",
+    {
+        # yield model, by name (viscosity_herschel_bulkley.YIELD_MODELS)
+        "model": Field("choice", "papanastasiou", "Yield model: 'papanastasiou' (regularised, default), 'biviscous' (capped), 'paper' (literal eq. 4: no stress below yield).", choices=("papanastasiou", "biviscous", "paper")),
+        # consistency mu [Pa s^n]
+        "consistency": _nonneg("Consistency mu of the Herschel-Bulkley law.", 5.0, "Pa s^n", hi=1e9),
+        # flow index n (n < 1 shear thinning, n = 1 Bingham/Newtonian)
+        "flow_index": Field("float", 0.6, "Flow index n (n < 1 shear thinning, 1 Bingham / Newtonian).", "", lo=0.0, hi=2.0, lo_open=True),
+        # yield stress tau_0 [Pa]
+        "yield_stress": _nonneg("Yield stress tau_0.", 300.0, "Pa", hi=1e9),
+        # Papanastasiou regularisation exponent m [s]
+        "regularisation": _pos("Papanastasiou exponent m in tau_0 (1 - exp(-m |gamma|)) / |gamma|.", 100.0, "s", hi=1e9),
+        # cap of the effective viscosity [Pa s]
+        "max_viscosity": _pos("Cap of the effective viscosity eta_eff.", 1e4, "Pa s", hi=1e12),
+        # how the viscous force is integrated in time
+        "integration": Field("choice", "implicit", "'implicit' (backward Euler, conjugate gradients; large stable steps) or 'explicit' (time step limited by eta_max).", choices=("implicit", "explicit")),
+        # factor by which the implicit solve reduces its initial residual
+        "tolerance": Field("float", 1e-3, "Factor by which the implicit viscosity solve reduces its initial residual.", "", lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+        # iteration cap of the implicit solve (a capped solve is counted in the summary)
+        "max_iterations": Field("int", 200, "Iteration cap of the implicit viscosity solve.", "", lo=1, hi=100000),
+    },
+)
+
+SNOW = Section(
+    "The snow material: SPH pressure (Müller 2003) and Herschel-Bulkley viscosity.",
+    {
+        # rest density rho_0 [kg/m^3]
+        "density": Field("float", 400.0, "Rest density rho_0.", "kg/m^3", lo=1.0, hi=2000.0),
+        # initial particle spacing s [m]; particle mass m = rho_0 s^3 (calibrated, docs/physics.md)
+        "spacing": Field("float", 0.01, "Initial particle spacing s.", "m", lo=1e-5, hi=10.0),
+        # SPH support radius h as a multiple of the spacing
+        "smoothing_ratio": Field("float", 2.0, "SPH support radius h as a multiple of the spacing.", "", lo=1.2, hi=4.0),
+        # pressure stiffness k in p = k (rho - rho_0); sound speed c = sqrt(k)
+        "stiffness": _pos("Pressure stiffness k in p = k (rho - rho_0); sound speed c = sqrt(k).", 400.0, "m^2/s^2", hi=1e10),
+        # what to do with negative pressure (rho < rho_0)
+        # pressure-force variant by name (pressure_mueller2003.PRESSURE_FORMS)
+        "pressure_force": Field("choice", "symmetric", "'symmetric' (sum V_j (p_i + p_j) grad W, estimates grad p; default) or 'mueller2003' (Müller eq. 10 as printed, estimates grad p / 2).", choices=("symmetric", "mueller2003")),
+        "negative_pressure": Field("choice", "clamp", "'clamp' sets p = max(p, 0) (no tension, default); 'allow' keeps p < 0.", choices=("clamp", "allow")),
+        "viscosity": VISCOSITY,
+    },
+)
+
+REGION = Section(
+    "A region filled with snow particles on a cubic lattice at the snow spacing.",
+    {
+        # shape of the region
+        "shape": Field("choice", REQUIRED, "Shape of the region.", choices=("box",)),
+        # lower corner of a box [m]
+        "min": Field("vec3", REQUIRED, "Lower corner of the box.", "m", lo=-1e4, hi=1e4),
+        # upper corner of a box [m]
+        "max": Field("vec3", REQUIRED, "Upper corner of the box.", "m", lo=-1e4, hi=1e4),
+        # initial velocity of the particles [m/s]
+        "velocity": Field("vec3", [0.0, 0.0, 0.0], "Initial velocity of the region's particles.", "m/s", lo=-1e4, hi=1e4),
+        # random displacement of each particle, as a fraction of the spacing
+        "jitter": Field("float", 0.0, "Random displacement of each particle as a fraction of the spacing.", "", lo=0.0, hi=0.5),
+    },
+)
+
+SCENE = Section(
+    "A snowsim scene.",
+    {
+        # free-text name of the scene
+        "name": Field("str", "unnamed", "Name of the scene."),
+        # free-text description
+        "description": Field("str", "", "Description of the scene."),
+        "simulation": SIMULATION,
+        "domain": DOMAIN,
+        "snow": SNOW,
+        "regions": TableArray("Regions filled with snow ([[regions]] tables).", REGION, min_items=1),
+    },
+)
+
+
+# --------------------------------------------------------------------------
+# Derived views
+# --------------------------------------------------------------------------
+
+def defaults(section: Section = SCENE) -> dict:
+    """The default values of a section (required keys left out)."""
+    out = {}
+    for key, f in section.fields.items():
+        if isinstance(f, Section):
+            out[key] = defaults(f)
+        elif isinstance(f, Field) and f.default is not REQUIRED:
+            out[key] = _copy(f.default)
+    return out
+
+
+def _copy(v):
+    return list(v) if isinstance(v, list) else v
+
+
+def _json_field(f: Field) -> dict:
+    d: dict[str, Any] = {"description": f.doc + (f" [{f.unit}]" if f.unit else "")}
+    num = {}
+    if f.lo is not None:
+        num["exclusiveMinimum" if f.lo_open else "minimum"] = f.lo
+    if f.hi is not None:
+        num["exclusiveMaximum" if f.hi_open else "maximum"] = f.hi
+    if f.kind == "float":
+        d.update(type="number", **num)
+    elif f.kind == "int":
+        d.update(type="integer", **num)
+    elif f.kind == "bool":
+        d["type"] = "boolean"
+    elif f.kind == "str":
+        d["type"] = "string"
+    elif f.kind == "vec3":
+        d.update(type="array", minItems=3, maxItems=3, items={"type": "number", **num})
+    elif f.kind == "choice":
+        d.update(type="string", enum=list(f.choices))
+    elif f.kind == "choices":
+        d.update(type="array", uniqueItems=True, items={"type": "string", "enum": list(f.choices)})
+    else:  # pragma: no cover - programming error
+        raise ValueError(f.kind)
+    if f.default is not REQUIRED:
+        d["default"] = _copy(f.default)
+    return d
+
+
+def _json_section(s: Section) -> dict:
+    props, required = {}, []
+    for key, f in s.fields.items():
+        if isinstance(f, Section):
+            props[key] = _json_section(f)
+        elif isinstance(f, TableArray):
+            props[key] = {
+                "description": f.doc,
+                "type": "array",
+                "minItems": f.min_items,
+                "items": _json_section(f.item),
+            }
+            if f.min_items:
+                required.append(key)
+        else:
+            props[key] = _json_field(f)
+            if f.default is REQUIRED:
+                required.append(key)
+    out = {"type": "object", "description": s.doc, "properties": props, "additionalProperties": False}
+    if required:
+        out["required"] = required
+    return out
+
+
+def json_schema() -> dict:
+    """The JSON schema (draft 2020-12) of a scene file, generated from this table."""
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "snowsim scene"}
+    out.update(_json_section(SCENE))
+    return out
+
+
+def markdown_reference() -> str:
+    """The reference table of every key (used for docs/scene-format.md)."""
+    lines = []
+
+    def walk(s: Section, prefix: str):
+        rows = []
+        subs = []
+        for key, f in s.fields.items():
+            if isinstance(f, Section):
+                subs.append((prefix + key, f))
+            elif isinstance(f, TableArray):
+                subs.append((prefix + key + "[]", f.item))
+            else:
+                default = "required" if f.default is REQUIRED else f"`{_fmt_default(f.default)}`"
+                rows.append(f"| `{key}` | {f.kind} | {f.unit or '-'} | {default} | {f.range_text()} | {f.doc} |")
+        if rows:
+            title = prefix.rstrip(".") or "(top level)"
+            lines.append(f"### `{title}`\n\n{s.doc}\n")
+            lines.append("| key | type | unit | default | allowed | meaning |")
+            lines.append("|---|---|---|---|---|---|")
+            lines.extend(rows)
+            lines.append("")
+        for name, sub in subs:
+            walk(sub, name + ".")
+
+    walk(SCENE, "")
+    return "\n".join(lines)
+
+
+def _fmt_default(v):
+    if isinstance(v, float) and math.isfinite(v):
+        return _num(v)
+    return repr(v) if isinstance(v, str) else str(v)

@@ -1,0 +1,268 @@
+"""The solver: one time step as a flat list of kernel launches, and the run loop.
+
+Step (paper §2.6, symplectic Euler):
+
+1. sort particles into neighbour-grid cell order, build the neighbour list;
+2. density by summation, pressure by the equation of state;
+3. shear rate -> effective viscosity (yield model), from the current velocity;
+4. acceleration = pressure + gravity + wall contact (+ viscosity if explicit);
+5. adaptive time step from the CFL, force, contact and (explicit) viscous limits;
+6. v* = v + dt a; implicit viscosity: solve for v_new, else v_new = v*;
+7. x += dt v_new; particles beyond a walled face are put back (counted).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import model as _model
+from .physics import integrator_symplectic_euler as integ
+from .physics.neighbours_grid import NeighbourGrid, permute_rows
+from .physics.sph_kernels_mueller2003 import pair_gradients
+from .physics.pressure_mueller2003 import density_summation, equation_of_state, pressure_gravity_acceleration
+from .physics.viscosity_herschel_bulkley import (
+    ImplicitViscosity,
+    stress_divergence_acceleration,
+    velocity_gradient,
+    viscous_stress,
+)
+from .physics.walls_bell2005 import project_into_box, wall_contact_acceleration
+from .scene import Scene, load_scene
+
+
+class SimulationError(RuntimeError):
+    """The run became unstable (NaN, time step below dt_min); the message says why."""
+
+
+@dataclass
+class StepStats:
+    """Counters accumulated over a run."""
+
+    steps: int = 0
+    dt_min: float = math.inf
+    dt_max: float = 0.0
+    dt_sum: float = 0.0
+    cg_iterations: int = 0
+    cg_iterations_max: int = 0
+    cg_unconverged: int = 0
+    wall_corrections: int = 0
+    limiter_counts: dict | None = None
+
+    def add_dt(self, dt: float, limiter: str):
+        self.steps += 1
+        self.dt_min = min(self.dt_min, dt)
+        self.dt_max = max(self.dt_max, dt)
+        self.dt_sum += dt
+        if self.limiter_counts is None:
+            self.limiter_counts = {}
+        self.limiter_counts[limiter] = self.limiter_counts.get(limiter, 0) + 1
+
+
+class Simulation:
+    """A running simulation of a scene.
+
+    >>> sim = Simulation(load_scene("snow-block"))
+    >>> sim.step()            # one adaptive time step; returns dt [s]
+    >>> sim.advance(0.1)      # steps until 0.1 s more of simulated time
+    """
+
+    def __init__(self, scene: Scene | str):
+        if not isinstance(scene, Scene):
+            scene = load_scene(scene)
+        self.scene = scene
+        self.model, self.state = _model.build(scene)
+        md, st = self.model, self.state
+        n, dt = st.n, md.dtype
+        self.grid = NeighbourGrid(md.lo, md.hi, md.h, n, dt)
+        self._scratch = {name: np.empty_like(getattr(st, name)) for name in st.permuted}
+        self._gradv = np.zeros((n, 9), dtype=dt)
+        self._tau = np.zeros((n, 6), dtype=dt)
+        self._a_visc = np.zeros((n, 3), dtype=dt)
+        self._v_star = np.zeros((n, 3), dtype=dt)
+        self._flags = np.zeros(n, dtype=np.int8)
+        self._grad_w = np.zeros((self.grid.nbr.shape[0], 3), dtype=dt)
+        self._implicit = ImplicitViscosity(n, dt, md.cg_tolerance, md.cg_max_iterations) if md.implicit_viscosity else None
+        self.stats = StepStats()
+        self.last_limiter = ""
+
+    # ------------------------------------------------------------------
+    def _reorder(self):
+        """Permute every per-particle array into cell order (swaps buffers)."""
+        st = self.state
+        perm = self.grid.sort(st.x)
+        for name in st.permuted:
+            src, dst = getattr(st, name), self._scratch[name]
+            permute_rows(src, perm, dst)
+            setattr(st, name, dst)
+            self._scratch[name] = src
+
+    def _forces(self):
+        """Density, pressure, viscosity and wall forces at the current state."""
+        md, st = self.model, self.state
+        nbr_start, nbr = self.grid.build(st.x)
+        density_summation(st.x, st.m, nbr_start, nbr, md.h * md.h, md.poly6_coef, st.rho)
+        equation_of_state(st.rho, md.rho0, md.stiffness, md.clamp_negative, st.p)
+        if self._grad_w.shape[0] < nbr.shape[0]:
+            self._grad_w = np.zeros((nbr.shape[0], 3), dtype=md.dtype)
+        grad_w = self._grad_w
+        pair_gradients(st.x, st.m, st.rho, nbr_start, nbr, md.h, md.grad_coef, grad_w)
+        pressure_gravity_acceleration(st.rho, st.p, nbr_start, nbr, grad_w, md.pressure_scale, md.gravity, st.acc)
+        wall_contact_acceleration(st.x, st.v, st.m, md.lo, md.hi, md.walled, md.radius, md.wall_k_r,
+                                  md.wall_zeta, md.wall_friction, md.wall_zeta_t, st.acc)
+        if md.viscosity_enabled:
+            velocity_gradient(st.v, nbr_start, nbr, grad_w, self._gradv)
+            md.eta_kernel(self._gradv, md.mu, md.flow_index, md.yield_stress, md.regularisation, md.eta_max, st.eta)
+            if self._implicit is None:
+                viscous_stress(self._gradv, st.eta, self._tau)
+                stress_divergence_acceleration(st.rho, self._tau, nbr_start, nbr, grad_w, self._a_visc)
+                integ.add_into(st.acc, self._a_visc)
+        return nbr_start, nbr, grad_w
+
+    def _time_step(self, t_limit: float) -> float:
+        """Largest stable dt (and which limit set it), clipped to reach t_limit."""
+        md, st = self.model, self.state
+        vmax, amax = integ.max_speed_and_acceleration(st.v, st.acc)
+        if not (math.isfinite(vmax) and math.isfinite(amax)):
+            raise SimulationError(f"non-finite velocity or acceleration at t = {st.time:.6g} s "
+                                  f"(step {st.steps}): the run blew up")
+        limits = {
+            "dt_max": md.dt_max,
+            "cfl": md.cfl * md.h / (md.sound_speed + vmax),
+            "force": md.force_factor * math.sqrt(md.h / amax) if amax > 0 else math.inf,
+            "contact": md.contact_factor * math.sqrt(md.mass / md.wall_k_r),
+        }
+        if md.viscosity_enabled and self._implicit is None:
+            limits["viscosity"] = md.viscous_factor * md.h * md.h * integ.min_ratio(st.rho, st.eta)
+        limiter = min(limits, key=limits.get)
+        dt = limits[limiter]
+        if dt < md.dt_min:
+            raise SimulationError(
+                f"required time step {dt:.3g} s (limited by {limiter}; |v|max = {vmax:.3g} m/s, "
+                f"|a|max = {amax:.3g} m/s^2) is below simulation.dt_min = {md.dt_min:.3g} s at "
+                f"t = {st.time:.6g} s: the run is unstable (lower the stiffness or the velocities, "
+                f"or lower dt_min if this is intended)")
+        remaining = t_limit - st.time
+        if remaining < dt * 1.000001:
+            dt, limiter = remaining, "frame"
+        elif remaining < 2.0 * dt:
+            dt = 0.5 * remaining  # split the remainder evenly instead of a sliver step
+        return dt, limiter
+
+    def step(self, t_limit: float = math.inf) -> float:
+        """Advance one adaptive time step (not past ``t_limit``); returns dt [s]."""
+        md, st = self.model, self.state
+        self._reorder()
+        nbr_start, nbr, grad_w = self._forces()
+        dt, limiter = self._time_step(t_limit)
+        if self._implicit is not None and md.viscosity_enabled:
+            integ.kick(st.v, st.acc, dt, self._v_star)
+            st.v[:] = self._v_star  # initial guess
+            it = self._implicit.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_w, dt, self._v_star, st.v)
+            self.stats.cg_iterations += it
+            self.stats.cg_iterations_max = max(self.stats.cg_iterations_max, it)
+            self.stats.cg_unconverged += 0 if self._implicit.last_converged else 1
+        else:
+            integ.kick(st.v, st.acc, dt, st.v)
+        integ.drift(st.x, st.v, dt)
+        project_into_box(st.x, st.v, md.lo, md.hi, md.walled, self._flags)
+        self.stats.wall_corrections += int(self._flags.sum())
+        st.time += dt
+        st.steps += 1
+        self.stats.add_dt(dt, limiter)
+        self.last_limiter = limiter
+        return dt
+
+    def advance(self, duration: float) -> int:
+        """Step until ``duration`` more simulated seconds have passed; returns steps taken."""
+        t_end = self.state.time + duration
+        k = 0
+        while self.state.time < t_end - 1e-12 * max(1.0, t_end):
+            self.step(t_end)
+            k += 1
+        self.state.time = t_end if k else self.state.time
+        return k
+
+    def run(self, out: str | None = None, progress: bool = True, duration: float | None = None,
+            fps: float | None = None, overwrite: bool = False) -> dict:
+        """Run to the scene's duration writing frames to ``out`` (if given).
+
+        Returns the summary dict (also written to ``out/summary.json``).
+        Raises SimulationError if the run blows up; frames written so far and
+        a summary with ``status = "failed"`` are kept.
+        """
+        from .output import RunWriter
+        from .progress import Progress
+
+        duration = self.model.duration if duration is None else duration
+        fps = self.model.fps if fps is None else fps
+        n_frames = int(math.floor(duration * fps + 1e-9))
+        writer = RunWriter(out, self, overwrite=overwrite) if out else None
+        bar = Progress(n_frames, enabled=progress)
+        t0 = _time.perf_counter()
+        status, reason = "completed", ""
+        frames_written = 0
+        steps0 = self.stats.steps
+        try:
+            if writer:
+                writer.write_frame(0, self.state)
+                frames_written = 1
+            for k in range(1, n_frames + 1):
+                if k / fps > self.state.time:
+                    self.advance(k / fps - self.state.time)
+                if writer:
+                    writer.write_frame(k, self.state)
+                    frames_written += 1
+                elapsed = _time.perf_counter() - t0
+                bar.update(k, self.state.time, (self.stats.steps - steps0) / max(elapsed, 1e-9), elapsed)
+            # a last partial frame interval (duration not a multiple of 1/fps)
+            if self.state.time < duration - 1e-12 * max(1.0, duration):
+                self.advance(duration - self.state.time)
+        except SimulationError as e:
+            status, reason = "failed", str(e)
+            raise
+        except KeyboardInterrupt:
+            status, reason = "interrupted", "interrupted by the user"
+            raise
+        finally:
+            bar.close()
+            wall = _time.perf_counter() - t0
+            summary = self.summary(wall, status, reason, frames_written, self.stats.steps - steps0)
+            if writer:
+                writer.write_summary(summary)
+        return summary
+
+    def summary(self, wall_time: float, status: str = "completed", reason: str = "", frames: int = 0,
+                steps: int | None = None) -> dict:
+        """Counts, timings and statistics of the run so far (see docs/output-format.md)."""
+        from .output import field_stats
+
+        st, s = self.state, self.stats
+        steps = s.steps if steps is None else steps
+        snow = int((st.material == _model.SNOW).sum())
+        return {
+            "status": status,
+            "reason": reason,
+            "scene": self.scene.name,
+            "source": self.scene.source,
+            "particles": {"total": st.n, "snow": snow, "object": st.n - snow},
+            "frames": frames,
+            "steps": steps,
+            "simulated_time_s": st.time,
+            "wall_time_s": wall_time,
+            "steps_per_s": steps / wall_time if wall_time > 0 else None,
+            "wall_s_per_simulated_s": wall_time / st.time if st.time > 0 else None,
+            "dt_s": {"min": s.dt_min if s.steps else None, "max": s.dt_max if s.steps else None,
+                     "mean": s.dt_sum / s.steps if s.steps else None},
+            "dt_limiters": s.limiter_counts or {},
+            "viscosity_solver": {
+                "iterations_mean": s.cg_iterations / s.steps if s.steps else 0.0,
+                "iterations_max": s.cg_iterations_max,
+                "unconverged_steps": s.cg_unconverged,
+            },
+            "wall_corrections": s.wall_corrections,
+            "fields": field_stats(st),
+        }
