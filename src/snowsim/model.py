@@ -38,6 +38,21 @@ def lattice_mass(rho0: float, spacing: float, h: float) -> float:
     return rho0 / w
 
 
+def wall_plane_coef(rho0: float, spacing: float, h: float, mass: float) -> float:
+    """Factor of ``walls_bell2005.wall_density`` that makes the first layer of a
+    cubic lattice resting on a wall (centres s/2 from it) have density rho0:
+    rho0 = (lattice sum over the half space) + coef * sum_k (h^2 - z_k^2)^4."""
+    k = int(math.ceil(h / spacing))
+    r = np.arange(-k, k + 1) * spacing
+    zr = np.arange(0, k + 1) * spacing  # the particle's own layer and those above it
+    gx, gy, gz = np.meshgrid(r, r, zr, indexing="ij")
+    r2 = gx**2 + gy**2 + gz**2
+    half = mass * kern.poly6_coef(h) * np.where(r2 < h * h, (h * h - r2) ** 3, 0.0).sum()
+    z = 0.5 * spacing + 0.5 * spacing + spacing * np.arange(k + 2)
+    planes = np.where(z < h, (h * h - z * z) ** 4, 0.0).sum()
+    return (rho0 - half) / planes
+
+
 @dataclass
 class Model:
     """Parameters of a run (static).  Units SI.
@@ -75,6 +90,7 @@ class Model:
     lo: np.ndarray
     hi: np.ndarray
     walled: np.ndarray
+    wall_plane_coef: float
     wall_k_r: float
     wall_zeta: float
     wall_friction: float
@@ -175,6 +191,7 @@ def build(scene: Scene) -> tuple[Model, State]:
         lo=np.asarray(dom["min"], dtype=dtype),
         hi=np.asarray(dom["max"], dtype=dtype),
         walled=np.array([f in dom["walls"] for f in WALL_FACES], dtype=np.int8),
+        wall_plane_coef=wall_plane_coef(snow["density"], s, h, mass),
         wall_k_r=wall["stiffness"] * s,
         wall_zeta=wall["damping_ratio"],
         wall_friction=wall["friction"],

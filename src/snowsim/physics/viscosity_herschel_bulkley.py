@@ -255,6 +255,27 @@ def cg_direction(beta, z, p):
             p[i, c] = z[i, c] + beta * p[i, c]
 
 
+@njit(cache=True)
+def restore_momentum(m, v_star, u):
+    """Shift u uniformly so that sum m u = sum m v*.
+
+    The exact backward-Euler solution conserves momentum (the pair forces are
+    antisymmetric, so the rows of A sum to m u / dt); a truncated CG iterate
+    does not quite.  A uniform shift has no velocity gradient, so it leaves the
+    viscous force unchanged and only removes that momentum error.
+    """
+    mt = 0.0
+    d = np.zeros(3)
+    for i in range(m.shape[0]):
+        mt += m[i]
+        for c in range(3):
+            d[c] += m[i] * (v_star[i, c] - u[i, c])
+    if mt > 0.0:
+        for i in range(m.shape[0]):
+            for c in range(3):
+                u[i, c] += d[c] / mt
+
+
 class ImplicitViscosity:
     """Backward-Euler viscosity solve; buffers allocated once.
 
@@ -269,6 +290,7 @@ class ImplicitViscosity:
         self.tau = np.zeros((n, 6), dtype=dtype)
         self.diag = np.zeros(n, dtype=dtype)
         self.tol = float(tolerance)
+        self.floor = (100.0 * float(np.finfo(dtype).eps)) ** 2
         self.max_iter = int(max_iterations)
         self.last_iterations = 0
         self.last_converged = True
@@ -290,8 +312,8 @@ class ImplicitViscosity:
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
         rz, bb = cg_init(m, v_star, inv_dt, self.ap, self.diag, self.r, self.z, self.p)
         # stop when the preconditioned residual has dropped by ``tol`` (relative to the
-        # initial residual, i.e. the viscous force at v*), or is negligible next to b
-        target = max((self.tol**2) * rz, 1e-14 * bb)
+        # initial residual, i.e. the viscous force at v*), or is at the rounding level of b
+        target = max((self.tol**2) * rz, self.floor * bb)
         it = 0
         while rz > target and it < self.max_iter:
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
@@ -303,6 +325,7 @@ class ImplicitViscosity:
             cg_direction(rz_new / rz, self.z, self.p)
             rz = rz_new
             it += 1
+        restore_momentum(m, v_star, u)
         self.last_iterations = it
         self.last_converged = bool(rz <= target)
         return it

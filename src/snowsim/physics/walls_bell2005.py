@@ -81,3 +81,42 @@ def project_into_box(x, v, lo, hi, walled, flags):
                     v[i, a] = 0.0
                 hit = 1
         flags[i] = hit
+
+
+@njit(inline="always", cache=True)
+def _ghost_planes(d, h, spacing):
+    """sum_k (h^2 - z_k^2)^4 over ghost lattice planes z_k = d + s/2 + k s < h."""
+    acc = 0.0
+    z = max(d, 0.0) + 0.5 * spacing
+    h2 = h * h
+    while z < h:
+        q = h2 - z * z
+        acc += q * q * q * q
+        z += spacing
+    return acc
+
+
+@njit(parallel=True, cache=True)
+def wall_density(x, lo, hi, walled, h, spacing, plane_coef, rho):
+    """rho[i] += density of the (virtual) snow lattice continued beyond each walled face.
+
+    Each ghost plane at distance z contributes ``plane_coef (h^2 - z^2)^4``,
+    the poly6 kernel integrated over a plane of particles (areal density
+    1/s^2); ``plane_coef`` is calibrated so that a particle of a lattice
+    resting on a wall gets exactly rho_0 (``model.wall_plane_coef``).  Without
+    it, particles within h of a wall would lack density, carry no pressure and
+    the interior would have to carry their weight.
+    """
+    for i in prange(x.shape[0]):
+        acc = 0.0
+        for a in range(3):
+            if walled[2 * a] != 0:
+                d = x[i, a] - lo[a]
+                if d < h:
+                    acc += _ghost_planes(d, h, spacing)
+            if walled[2 * a + 1] != 0:
+                d = hi[a] - x[i, a]
+                if d < h:
+                    acc += _ghost_planes(d, h, spacing)
+        if acc > 0.0:
+            rho[i] += plane_coef * acc

@@ -1,0 +1,46 @@
+"""Grid neighbour search equals brute force."""
+
+import numpy as np
+import pytest
+
+from snowsim.physics.neighbours_grid import NeighbourGrid
+
+
+def brute_pairs(x, h):
+    d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1)
+    i, j = np.nonzero(d2 < h * h)
+    return set(zip(i.tolist(), j.tolist()))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_neighbour_list_equals_brute_force(seed, dtype):
+    rng = np.random.default_rng(seed)
+    n, h = 1500, 0.05
+    lo, hi = np.zeros(3), np.array([0.4, 0.3, 0.25])
+    x = rng.uniform(lo - 0.05, hi + 0.05, size=(n, 3)).astype(dtype)  # some outside the grid box
+    x[:50] = x[50]  # coincident points
+    grid = NeighbourGrid(lo, hi, h, n, dtype)
+    perm = grid.sort(x)
+    assert sorted(perm.tolist()) == list(range(n))  # a permutation
+    xs = np.ascontiguousarray(x[perm])
+    cells = grid.cell_of[perm]
+    assert np.all(np.diff(cells) >= 0)  # cell order
+    # stable: equal cells keep input order
+    same = np.diff(cells) == 0
+    assert np.all(np.diff(perm)[same] > 0)
+    ns, nb = grid.build(xs)
+    got = {(i, int(j)) for i in range(n) for j in nb[ns[i]:ns[i + 1]]}
+    assert got == brute_pairs(xs.astype(np.float64), h) or got == brute_pairs(xs, dtype(h))
+
+
+def test_cell_start_brackets_each_cell():
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0, 1, size=(400, 3))
+    grid = NeighbourGrid([0, 0, 0], [1, 1, 1], 0.2, 400, np.float64)
+    perm = grid.sort(x)
+    cells = grid.cell_of[perm]
+    for c in range(int(np.prod(grid.dims))):
+        a, b = grid.cell_start[c], grid.cell_start[c + 1]
+        assert np.all(cells[a:b] == c)
+    assert grid.cell_start[-1] == 400

@@ -1,0 +1,98 @@
+"""A resting column settles to hydrostatic equilibrium.
+
+Reference: dp/dz = -rho_0 g (hydrostatics), so p = rho_0 g (depth) and, from
+p = k (rho - rho_0), the density rises by rho_0 g depth / k with depth.
+
+Tolerance of the slope: 12 %.  On the h = 2 s lattice the SPH gradient of a
+linear field is 5.3 % low (first moment sum_j V_j z_ji dW/dz = 0.947, see
+test_gradient_moment_on_lattice), so the column needs a 5.6 % steeper p(z);
+the rest is the sloshing left after 0.5 s, averaged over 5 samples.
+"""
+
+import numpy as np
+import pytest
+
+import snowsim
+
+G = 9.81
+
+
+def settled_column(make_scene, pressure_force="symmetric"):
+    # a Newtonian, frictionless column that fills the footprint of the box
+    sc = make_scene({
+        "simulation": {"duration": 0.6},
+        "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
+        "snow": {"stiffness": 400.0, "pressure_force": pressure_force,
+                 "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": 100.0}},
+        "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.25]}],
+    })
+    sim = snowsim.Simulation(sc)
+    sim.advance(0.5)
+    slopes = []
+    for _ in range(5):
+        sim.advance(0.02)
+        st = sim.state
+        sel = interior(st, sim.model.h, np.percentile(st.x[:, 2], 99.5))
+        slopes.append(np.polyfit(st.x[sel, 2], st.p[sel], 1)[0])
+    sim.mean_slope = float(np.mean(slopes))
+    return sim
+
+
+@pytest.fixture(scope="module")
+def column():
+    from conftest import scene
+    return settled_column(scene)
+
+
+def interior(st, h, top):
+    x = st.x
+    return (np.all((x[:, :2] > 2 * h) & (x[:, :2] < 0.12 - 2 * h), axis=1)
+            & (x[:, 2] > 2 * h) & (x[:, 2] < top - 2 * h))
+
+
+def test_column_comes_to_rest(column):
+    st = column.state
+    speed = np.linalg.norm(st.v, axis=1)
+    # at rest: kinetic speeds far below the free-fall speed sqrt(2 g H) ~ 2.2 m/s
+    assert np.percentile(speed, 99) < 0.02
+    assert np.isfinite(st.x).all()
+    assert column.stats.wall_corrections == 0
+
+
+def test_density_near_rest_density(column):
+    st, md = column.state, column.model
+    top = np.percentile(st.x[:, 2], 99.5)
+    sel = interior(st, md.h, top)
+    assert sel.sum() > 50
+    # max compression rho0 g H / k = 400 * 9.81 * 0.25 / 400 = 2.5 kg/m^3 (0.6 %); allow 2 %
+    np.testing.assert_allclose(st.rho[sel], md.rho0, rtol=0.02)
+
+
+def test_pressure_is_hydrostatic(column):
+    """Slope of p against height in the interior = -rho_0 g within 12 % (see module doc)."""
+    assert column.mean_slope == pytest.approx(-column.model.rho0 * G, rel=0.12)
+
+
+def test_gradient_moment_on_lattice():
+    """The discrete first moment quoted above: sum_j V_j (z_j - z_i) (grad W_ij)_z on the
+    h = 2 s cubic lattice is 0.947 (1 in the continuum, test_kernels), -> 1 as h/s grows."""
+    from snowsim.model import lattice_mass
+    from snowsim.physics import sph_kernels_mueller2003 as k
+
+    def moment(ratio, s=0.01):
+        h = ratio * s
+        r = np.arange(-4, 5) * s
+        g = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+        d = np.linalg.norm(g, axis=1)
+        sc = np.array([k.spiky_grad_scale(x, h, k.spiky_grad_coef(h)) for x in d])
+        return float((lattice_mass(1.0, s, h) * g[:, 2] * sc * -g[:, 2]).sum())
+
+    assert moment(2.0) == pytest.approx(0.947, abs=0.001)
+    assert abs(moment(4.0) - 1) < abs(moment(2.0) - 1)
+
+
+def test_mueller_printed_form_doubles_the_pressure(make_scene):
+    """Müller's (p_i + p_j)/2 form estimates grad p / 2 in the bulk (docs/physics.md), so the
+    column stands at twice the hydrostatic pressure: slope -2 rho_0 g (within 15 %)."""
+    sim = settled_column(make_scene, "mueller2003")
+    assert sim.mean_slope == pytest.approx(-2 * sim.model.rho0 * G, rel=0.15)
