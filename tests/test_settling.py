@@ -64,8 +64,10 @@ def test_density_near_rest_density(column):
     top = np.percentile(st.x[:, 2], 99.5)
     sel = interior(st, md.h, top)
     assert sel.sum() > 50
-    # max compression rho0 g H / k = 400 * 9.81 * 0.25 / 400 = 2.5 kg/m^3 (0.6 %); allow 2 %
-    np.testing.assert_allclose(st.rho[sel], md.rho0, rtol=0.02)
+    # max compression rho0 g H / k = 400 * 9.81 * 0.25 / 400 = 2.5 kg/m^3 (0.6 %): the mean
+    # within 1 %, every interior particle within 3 % (local disorder of the settled packing)
+    assert st.rho[sel].mean() == pytest.approx(md.rho0, rel=0.01)
+    np.testing.assert_allclose(st.rho[sel], md.rho0, rtol=0.03)
 
 
 def test_pressure_is_hydrostatic(column):

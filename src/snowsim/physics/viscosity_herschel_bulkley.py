@@ -185,14 +185,16 @@ def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
 @njit(parallel=True, cache=True)
 def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, diag):
     """Approximate diagonal of the implicit operator, for preconditioning:
-    d_i = m_i/dt + V_i sum_j (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j^2 / V_j."""
+    d_i = m_i/dt + V_i^2 sum_j (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j [kg/s]
+    (the u_i coefficient of -V_i f_i(u), averaged over the three components)."""
     for i in prange(m.shape[0]):
         acc = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             g2 = grad_w[k, 0] * grad_w[k, 0] + grad_w[k, 1] * grad_w[k, 1] + grad_w[k, 2] * grad_w[k, 2]
-            acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]
-        diag[i] = m[i] / dt + m[i] / rho[i] * acc * (2.0 / 3.0)
+            acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]  # = (eta_i + eta_j) V_j |grad W|^2
+        vi = m[i] / rho[i]
+        diag[i] = m[i] / dt + vi * vi * acc * (2.0 / 3.0)
 
 
 @njit(parallel=True, cache=True)
