@@ -10,7 +10,7 @@ the search exact (it only makes that cell fuller).  Each step:
    ``cell_start[c] : cell_start[c+1]`` once permuted);
 3. the caller permutes every per-particle array into that order (memory then
    follows the grid, which is what makes the neighbour loops fast);
-4. ``count_neighbours`` / ``fill_neighbours``: a CSR neighbour list
+4. ``scan_neighbours`` (count, then fill): a CSR neighbour list
    (``nbr_start[i] : nbr_start[i+1]`` indexes ``nbr``), self included, of all
    j with ``|x_i - x_j| < h``, found in the 27 cells around i.  For each of the
    9 (dy, dz) rows the three x-cells are contiguous in memory, so one range.
@@ -88,15 +88,19 @@ def _row_range(cell_start, base, cx, nx):
 
 
 @njit(parallel=True, cache=True)
-def count_neighbours(x, cell_start, lo, inv_cell, dims, h2, nbr_count):
-    """nbr_count[i] = number of j (self included) with |x_i - x_j|^2 < h2."""
+def scan_neighbours(x, cell_start, lo, inv_cell, dims, h2, fill, nbr_count, nbr_start, nbr):
+    """Find every j (self included) with |x_i - x_j|^2 < h2 in the 27 cells around i.
+
+    fill = False: nbr_count[i] = how many; fill = True: write them to
+    nbr[nbr_start[i]:nbr_start[i+1]] (the same order both times).
+    """
     nx, ny, nz = dims[0], dims[1], dims[2]
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         cx = _cell_axis(xi, lo[0], inv_cell, nx)
         cy = _cell_axis(yi, lo[1], inv_cell, ny)
         cz = _cell_axis(zi, lo[2], inv_cell, nz)
-        cnt = 0
+        k = nbr_start[i] if fill else 0
         for z in range(max(cz - 1, 0), min(cz + 2, nz)):
             for y in range(max(cy - 1, 0), min(cy + 2, ny)):
                 a, b = _row_range(cell_start, (z * ny + y) * nx, cx, nx)
@@ -105,8 +109,11 @@ def count_neighbours(x, cell_start, lo, inv_cell, dims, h2, nbr_count):
                     dy = yi - x[j, 1]
                     dz = zi - x[j, 2]
                     if dx * dx + dy * dy + dz * dz < h2:
-                        cnt += 1
-        nbr_count[i] = cnt
+                        if fill:
+                            nbr[k] = j
+                        k += 1
+        if not fill:
+            nbr_count[i] = k
 
 
 @njit(cache=True)
@@ -118,28 +125,6 @@ def exclusive_scan(count, start):
         total += count[i]
         start[i + 1] = total
     return total
-
-
-@njit(parallel=True, cache=True)
-def fill_neighbours(x, cell_start, lo, inv_cell, dims, h2, nbr_start, nbr):
-    """Write the neighbour indices of i into nbr[nbr_start[i]:nbr_start[i+1]]."""
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    for i in prange(x.shape[0]):
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-        cx = _cell_axis(xi, lo[0], inv_cell, nx)
-        cy = _cell_axis(yi, lo[1], inv_cell, ny)
-        cz = _cell_axis(zi, lo[2], inv_cell, nz)
-        k = nbr_start[i]
-        for z in range(max(cz - 1, 0), min(cz + 2, nz)):
-            for y in range(max(cy - 1, 0), min(cy + 2, ny)):
-                a, b = _row_range(cell_start, (z * ny + y) * nx, cx, nx)
-                for j in range(a, b):
-                    dx = xi - x[j, 0]
-                    dy = yi - x[j, 1]
-                    dz = zi - x[j, 2]
-                    if dx * dx + dy * dy + dz * dz < h2:
-                        nbr[k] = j
-                        k += 1
 
 
 class NeighbourGrid:
@@ -174,9 +159,10 @@ class NeighbourGrid:
 
     def build(self, x):
         """Neighbour list of x, which must already be in cell order (after ``sort``)."""
-        count_neighbours(x, self.cell_start, self.lo, self.inv_cell, self.dims, self.h2, self.nbr_count)
+        args = (x, self.cell_start, self.lo, self.inv_cell, self.dims, self.h2)
+        scan_neighbours(*args, False, self.nbr_count, self.nbr_start, self.nbr)
         total = exclusive_scan(self.nbr_count, self.nbr_start)
         if total > self.nbr.shape[0]:
             self.nbr = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
-        fill_neighbours(x, self.cell_start, self.lo, self.inv_cell, self.dims, self.h2, self.nbr_start, self.nbr)
+        scan_neighbours(*args, True, self.nbr_count, self.nbr_start, self.nbr)
         return self.nbr_start, self.nbr
