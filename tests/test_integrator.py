@@ -1,0 +1,40 @@
+"""Time-step reductions and blow-up detection."""
+
+import numpy as np
+import pytest
+
+import snowsim
+from snowsim.physics import integrator_symplectic_euler as integ
+
+
+def test_parallel_reductions_match_numpy():
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        v = rng.normal(size=(50_000, 3)).astype(np.float32)
+        a = rng.normal(size=(50_000, 3)).astype(np.float32)
+        vm, am = integ.max_speed_and_acceleration(v, a)
+        assert vm == pytest.approx(np.linalg.norm(v, axis=1).max(), rel=1e-6)
+        assert am == pytest.approx(np.linalg.norm(a, axis=1).max(), rel=1e-6)
+        rho, eta = rng.uniform(1, 2, 50_000), rng.uniform(0, 1, 50_000)
+        assert integ.min_ratio(rho, eta) == pytest.approx((rho / eta).min(), rel=1e-12)
+
+
+def test_non_finite_velocity_stops_the_run(make_scene):
+    sim = snowsim.Simulation(make_scene())
+    sim.step()
+    sim.state.v[7, 2] = np.nan
+    with pytest.raises(snowsim.SimulationError, match="non-finite"):
+        sim.step()
+
+
+def test_free_fall_matches_closed_form(make_scene):
+    """A lone particle, no walls: z(t) = z0 - g t^2 / 2; symplectic Euler errs by g t dt / 2."""
+    sc = make_scene({"simulation": {"dt_max": 1e-3, "precision": "float64"}, "domain": {"walls": []},
+                     "regions": [{"shape": "box", "min": [0.1, 0.1, 0.15], "max": [0.11, 0.11, 0.16]}]})
+    sim = snowsim.Simulation(sc)
+    z0 = sim.state.x[0, 2]
+    sim.advance(0.1)
+    t = sim.state.time
+    exact = z0 - 0.5 * 9.81 * t * t
+    assert sim.state.x[0, 2] == pytest.approx(exact, abs=0.5 * 9.81 * t * sim.stats.dt_max * 1.01)
+    assert sim.state.v[0, 2] == pytest.approx(-9.81 * t, rel=1e-9)
