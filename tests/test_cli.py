@@ -15,7 +15,7 @@ from snowsim.cli import main
 def test_scenes_command_lists_builtins(capsys):
     assert main(["scenes"]) == 0
     out = capsys.readouterr().out
-    for name in ("snow-block", "dam-break"):
+    for name in ("snow-block", "dam-break", "heat-drop"):
         assert name in out
 
 
@@ -36,7 +36,9 @@ def test_run_builtin_scene_end_to_end(tmp_path, name):
     f = np.load(frames[-1])
     assert f["x"].shape == (n, 3) and f["v"].shape == (n, 3)
     assert f["rho"].shape == (n,) and f["p"].shape == (n,) and f["material"].shape == (n,)
-    assert np.all(f["body"] == -1) and float(f["time"]) == pytest.approx(0.04)
+    assert np.array_equal(f["body"] >= 0, f["material"] == 1) and float(f["time"]) == pytest.approx(0.04)
+    assert f["T"].shape == (n,) and np.isfinite(f["T"]).all()
+    assert f["body_position"].shape == (len(f["body_names"]), 3)
     assert np.isfinite(f["x"]).all()
     # the resolved scene reproduces the run's configuration
     again = load_scene(out / "scene.resolved.toml")

@@ -16,13 +16,17 @@ import numpy as np
 from .physics import sph_kernels_mueller2003 as kern
 from .physics.pressure_mueller2003 import PRESSURE_FORMS
 from .physics.viscosity_herschel_bulkley import YIELD_MODELS
-from .scene import Scene, region_points
+from .rigid_bodies import RigidBodies, mass_properties, quat_from_euler_xyz, quat_to_matrix
+from .scene import Scene, body_points, region_points
 from .schema import WALL_FACES
 
 SNOW = 0
 """Material index of snow in ``State.material``."""
 
-MATERIAL_NAMES = ("snow",)
+OBJECT = 1
+"""Material index of rigid-body particles in ``State.material``."""
+
+MATERIAL_NAMES = ("snow", "object")
 """Names of the material indices written to frames."""
 
 
@@ -103,6 +107,15 @@ class Model:
     viscous_factor: float
     duration: float
     fps: float
+    heat_enabled: bool = False
+    heat_radius: float = 0.0
+    heat_lap_coef: float = 0.0
+    convection_rate: float = 0.0
+    air_temperature: float = 0.0
+    air_temperature_curve: list = field(default_factory=list)
+    rho_lone: float = 0.0
+    k_cond_max: float = 0.0
+    has_bodies: bool = False
 
 
 @dataclass
@@ -113,7 +126,11 @@ class State:
     rho: density [kg/m^3], (n,); p: pressure [Pa], (n,); eta: effective
     viscosity [Pa s], (n,); acc: acceleration of the last step [m/s^2], (n, 3);
     material: material index, (n,) int8; body: rigid body index or -1, (n,)
-    int32; id: fixed particle index, (n,) int64; time: [s]; steps: count.
+    int32; id: fixed particle index, (n,) int64; T: temperature [°C], (n,);
+    dTdt: its rate [K/s], (n,); exposure: fraction open to the air, (n,);
+    k_cond: conduction coefficient [m^2/s], (n,); friction: contact friction,
+    (n,); r_local: body-frame offset of object particles [m], (n, 3);
+    bodies: the rigid bodies' state; time: [s]; steps: count.
     """
 
     x: np.ndarray
@@ -126,9 +143,16 @@ class State:
     material: np.ndarray
     body: np.ndarray
     id: np.ndarray
+    T: np.ndarray
+    dTdt: np.ndarray
+    exposure: np.ndarray
+    k_cond: np.ndarray
+    friction: np.ndarray
+    r_local: np.ndarray
+    bodies: object = None
     time: float = 0.0
     steps: int = 0
-    permuted: tuple = field(default=("x", "v", "m", "material", "body", "id"))
+    permuted: tuple = field(default=("x", "v", "m", "material", "body", "id", "T", "k_cond", "friction", "r_local"))
 
     @property
     def n(self) -> int:
@@ -152,16 +176,51 @@ def build(scene: Scene) -> tuple[Model, State]:
     mass = lattice_mass(snow["density"], s, h)
 
     rng = np.random.default_rng(sim["seed"])
-    xs, vs = [], []
+    xs, vs, temps, kc, fr, rl, bod = [], [], [], [], [], [], []
     for r in c["regions"]:
         pts = region_points(r, s)
         if r["jitter"] > 0:
             pts = pts + rng.uniform(-r["jitter"], r["jitter"], size=pts.shape) * s
         xs.append(pts)
         vs.append(np.broadcast_to(np.asarray(r["velocity"]), pts.shape))
+        temps.append(np.full(len(pts), r["temperature"]))
+        kc.append(np.full(len(pts), snow["conductivity"]))
+        fr.append(np.zeros(len(pts)))
+        rl.append(np.zeros_like(pts))
+        bod.append(np.full(len(pts), -1))
+    names, X0, q0, V0, W0, masses, inertias, scripts, scripted = [], [], [], [], [], [], [], [], []
+    for b_index, b in enumerate(c["bodies"]):
+        pts = body_points(b, s)
+        local = pts - pts.mean(0)
+        q = quat_from_euler_xyz(b["rotation"])
+        R = quat_to_matrix(q)
+        com = np.asarray(b["position"]) + R @ pts.mean(0)
+        M, inertia = mass_properties(local, b["density"] * s**3, s)
+        world = com + local @ R.T
+        w = np.asarray(b["angular_velocity"], dtype=np.float64)
+        xs.append(world)
+        vs.append(np.asarray(b["velocity"]) + np.cross(w, world - com))
+        temps.append(np.full(len(pts), b["temperature"]))
+        kc.append(np.full(len(pts), b["conductivity"]))
+        fr.append(np.full(len(pts), b["friction"]))
+        rl.append(local)
+        bod.append(np.full(len(pts), b_index))
+        names.append(b["name"])
+        X0.append(com)
+        q0.append(q)
+        V0.append(b["velocity"])
+        W0.append(w)
+        masses.append(M)
+        inertias.append(inertia)
+        scripts.append([(ph["start"], np.asarray(ph["velocity"]), np.asarray(ph["angular_velocity"])) for ph in b["script"]])
+        scripted.append(b["motion"] == "scripted")
+    bodies = RigidBodies(names, X0, q0, V0, W0, masses, inertias, scripts, scripted)
     x = np.ascontiguousarray(np.concatenate(xs), dtype=dtype)
     v = np.ascontiguousarray(np.concatenate(vs), dtype=dtype)
+    body = np.concatenate(bod).astype(np.int32)
     n = x.shape[0]
+    heat = c["heat"]
+    l = heat["kernel_ratio"] * s
 
     k = snow["stiffness"]
     model = Model(
@@ -204,6 +263,15 @@ def build(scene: Scene) -> tuple[Model, State]:
         viscous_factor=sim["viscous_factor"],
         duration=sim["duration"],
         fps=sim["fps"],
+        heat_enabled=heat["enabled"],
+        heat_radius=l,
+        heat_lap_coef=kern.visc_lap_coef(l),
+        convection_rate=heat["convection"] * math.pi * s * s,
+        air_temperature=heat["air_temperature"],
+        air_temperature_curve=[tuple(p) for p in heat["air_temperature_curve"]],
+        rho_lone=mass * kern.poly6_coef(h) * h**6,
+        k_cond_max=float(max(np.concatenate(kc).max(initial=0.0), 0.0)),
+        has_bodies=bodies.n > 0,
     )
     state = State(
         x=x,
@@ -213,8 +281,15 @@ def build(scene: Scene) -> tuple[Model, State]:
         p=np.zeros(n, dtype=dtype),
         eta=np.zeros(n, dtype=dtype),
         acc=np.zeros((n, 3), dtype=dtype),
-        material=np.full(n, SNOW, dtype=np.int8),
-        body=np.full(n, -1, dtype=np.int32),
+        material=np.where(body < 0, SNOW, OBJECT).astype(np.int8),
+        body=body,
         id=np.arange(n, dtype=np.int64),
+        T=np.concatenate(temps).astype(dtype),
+        dTdt=np.zeros(n, dtype=dtype),
+        exposure=np.zeros(n, dtype=dtype),
+        k_cond=np.concatenate(kc).astype(dtype),
+        friction=np.concatenate(fr).astype(dtype),
+        r_local=np.ascontiguousarray(np.concatenate(rl), dtype=dtype),
+        bodies=bodies,
     )
     return model, state

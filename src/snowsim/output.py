@@ -16,7 +16,7 @@ import numpy as np
 from . import __version__
 from .model import MATERIAL_NAMES
 
-FRAME_FIELDS = ("x", "v", "rho", "p", "material", "body")
+FRAME_FIELDS = ("x", "v", "rho", "p", "material", "body", "T")
 
 
 class OutputError(OSError):
@@ -56,6 +56,12 @@ class RunWriter:
         arrays["time"] = np.asarray(state.time, dtype=np.float64)
         arrays["frame"] = np.asarray(k, dtype=np.int64)
         arrays["material_names"] = np.asarray(MATERIAL_NAMES)
+        b = state.bodies
+        arrays["body_names"] = np.asarray(b.names if b.n else [], dtype=str)
+        arrays["body_position"] = b.X.copy()
+        arrays["body_orientation"] = b.q.copy()
+        arrays["body_velocity"] = b.V.copy()
+        arrays["body_angular_velocity"] = b.omegas()
         path = self.frames / f"frame_{k:05d}.npz"
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez(tmp, **arrays)
@@ -73,12 +79,24 @@ def _stats(a: np.ndarray) -> dict:
 
 
 def field_stats(state) -> dict:
-    """min / max / mean of the key fields of the current state."""
+    """min / max / mean of the key fields of the current state (T per material)."""
     speed = np.sqrt((state.v.astype(np.float64) ** 2).sum(axis=1))
+    snow = state.body < 0
     return {
-        "rho": _stats(state.rho),
-        "p": _stats(state.p),
-        "speed": _stats(speed),
-        "z": _stats(state.x[:, 2]),
-        "eta": _stats(state.eta),
+        "rho": _stats(state.rho[snow]),
+        "p": _stats(state.p[snow]),
+        "speed": _stats(speed[snow]),
+        "z": _stats(state.x[snow, 2]),
+        "eta": _stats(state.eta[snow]),
+        "T_snow": _stats(state.T[snow]),
+        "T_object": _stats(state.T[~snow]),
     }
+
+
+def body_summary(state) -> list:
+    """Final state of every rigid body."""
+    b = state.bodies
+    w = b.omegas()
+    return [{"name": b.names[k], "position": b.X[k].tolist(), "orientation": b.q[k].tolist(),
+             "velocity": b.V[k].tolist(), "angular_velocity": w[k].tolist(), "mass": float(b.M[k])}
+            for k in range(b.n)]

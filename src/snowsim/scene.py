@@ -56,7 +56,10 @@ class Scene:
         return header + tomli_w.dumps(self.config)
 
     def particle_count(self) -> int:
-        return sum(len(region_points(r, self.config["snow"]["spacing"])) for r in self.config["regions"])
+        """Snow plus object particles."""
+        s = self.config["snow"]["spacing"]
+        return (sum(len(region_points(r, s)) for r in self.config["regions"])
+                + sum(len(body_points(b, s)) for b in self.config["bodies"]))
 
 
 # --------------------------------------------------------------------------
@@ -168,6 +171,8 @@ def _section(raw: Any, sec: Section, path: str, file: str) -> dict:
             out[key] = _value(raw[key], f, name, file)
         elif f.default is REQUIRED:
             raise SceneError(file, name, f"required key is missing ({f.kind}{_unit(f)}, {f.range_text()})")
+        elif f.default is None:
+            continue  # derived from another key in _cross_checks
         else:
             out[key] = schema._copy(f.default)
     return out
@@ -233,6 +238,16 @@ def _value(v: Any, f: Field, name: str, file: str):
         if len(set(v)) != len(v):
             raise SceneError(file, name, f"lists a face twice: {v!r}")
         return list(v)
+    if k == "curve":
+        ok = isinstance(v, list) and all(isinstance(p, list) and len(p) == 2 and all(_is_number(c) for c in p) for p in v)
+        if not ok:
+            raise SceneError(file, name, f"must be an array of [t, value] pairs of numbers ({f.unit}), got {v!r}")
+        for i, (t, y) in enumerate(v):
+            _check_range(float(t), f, f"{name}[{i}][0]", file)
+            _check_range(float(y), f, f"{name}[{i}][1]", file)
+            if i and not float(t) > float(v[i - 1][0]):
+                raise SceneError(file, f"{name}[{i}][0]", f"times must increase, got {t!r} after {v[i - 1][0]!r}")
+        return [[float(t), float(y)] for t, y in v]
     raise AssertionError(k)  # pragma: no cover
 
 
@@ -265,6 +280,24 @@ def _cross_checks(cfg: dict, file: str):
         total += count
         if total > MAX_PARTICLES:
             raise SceneError(file, "regions", f"more than {MAX_PARTICLES} particles requested; raise snow.spacing")
+        r.setdefault("temperature", snow["temperature"])
+    heat = cfg["heat"]
+    if heat["kernel_ratio"] > snow["smoothing_ratio"]:
+        raise SceneError(file, "heat.kernel_ratio", f"must be <= snow.smoothing_ratio ({snow['smoothing_ratio']!r}): "
+                         f"the heat kernel uses the SPH neighbour list; got {heat['kernel_ratio']!r}")
+    for i, b in enumerate(cfg["bodies"]):
+        name = f"bodies[{i}]"
+        if len(body_points(b, snow["spacing"])) == 0:
+            raise SceneError(file, name, f"holds no particle at spacing {snow['spacing']:g} m (make it larger)")
+        if any(not lo[a] <= b["position"][a] <= hi[a] for a in range(3)):
+            raise SceneError(file, f"{name}.position", f"must lie inside the domain {lo}..{hi}, got {b['position']}")
+        starts = [ph["start"] for ph in b["script"]]
+        for k in range(1, len(starts)):
+            if not starts[k] > starts[k - 1]:
+                raise SceneError(file, f"{name}.script[{k}].start", f"must be later than the phase before ({starts[k - 1]!r}), got {starts[k]!r}")
+        if b["motion"] == "scripted" and (not starts or starts[0] > 0):
+            raise SceneError(file, f"{name}.script", "a 'scripted' body needs a phase starting at 0 "
+                             "(or use motion = 'dynamic' to fall freely until the first phase)")
 
 
 def region_points(region: dict, spacing: float):
@@ -284,3 +317,26 @@ def region_points(region: dict, spacing: float):
     axes = [off[a] + spacing * np.arange(n[a]) for a in range(3)]
     g = np.meshgrid(*axes, indexing="ij")
     return np.stack([c.ravel() for c in g], axis=1)
+
+
+def body_points(body: dict, spacing: float):
+    """Lattice points (body frame, centred on 0) of a primitive body at the snow spacing.
+
+    box: the ``floor(size/s + 1e-6)`` cell centres per axis; sphere: the lattice
+    points (offset by s/2 when that fits better) within ``radius`` of the centre.
+    """
+    import numpy as np
+
+    if body["shape"] == "box":
+        size = np.asarray(body["size"], dtype=np.float64)
+        return region_points({"min": list(-size / 2), "max": list(size / 2)}, spacing)
+    r = body["radius"]
+    k = int(np.ceil(r / spacing)) + 1
+    best = np.zeros((0, 3))
+    for off in (0.0, 0.5):
+        g = (np.arange(-k, k + 1) + off) * spacing
+        pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+        pts = pts[(pts**2).sum(1) <= r * r * (1 + 1e-9)]
+        if abs(len(pts) * spacing**3 - 4 / 3 * np.pi * r**3) < abs(len(best) * spacing**3 - 4 / 3 * np.pi * r**3):
+            best = pts
+    return best

@@ -27,8 +27,11 @@ class Field:
     """One scalar/vector key of the scene format.
 
     kind: ``"float"``, ``"int"``, ``"bool"``, ``"str"``, ``"vec3"`` (three
-    numbers), ``"choice"`` (one string of ``choices``) or ``"choices"`` (a list
-    of distinct strings of ``choices``).
+    numbers), ``"choice"`` (one string of ``choices``), ``"choices"`` (a list
+    of distinct strings of ``choices``) or ``"curve"`` (a list of [t, value]
+    pairs with increasing t).  A default of None means "derived from another
+    key" (the doc says which); the key is then left out of the resolved scene
+    until resolution fills it.
     """
 
     kind: str
@@ -184,7 +187,72 @@ SNOW = Section(
         # pressure-force variant by name (pressure_mueller2003.PRESSURE_FORMS)
         "pressure_force": Field("choice", "symmetric", "'symmetric' (sum V_j (p_i + p_j) grad W, estimates grad p; default) or 'mueller2003' (Müller eq. 10 as printed, estimates grad p / 2).", choices=("symmetric", "mueller2003")),
         "negative_pressure": Field("choice", "clamp", "'clamp' sets p = max(p, 0) (no tension, default); 'allow' keeps p < 0.", choices=("clamp", "allow")),
+        # thermal conductivity coefficient k of eq. (9), acts as a diffusivity [m^2/s]
+        "conductivity": _nonneg("Conduction coefficient k of eq. (9) (acts as a diffusivity).", 2e-4, "m^2/s", hi=1e3),
+        # default temperature of snow regions [°C]
+        "temperature": Field("float", -5.0, "Default initial temperature of snow regions.", "°C", lo=-273.15, hi=1e4),
         "viscosity": VISCOSITY,
+    },
+)
+
+HEAT = Section(
+    "Heat conduction, eq. (9), and convection with the air, eq. (10).",
+    {
+        # switch the heat model on or off
+        "enabled": Field("bool", True, "Integrate temperatures (eq. 9 and 10)."),
+        # heat kernel radius l as a multiple of the spacing (must not exceed snow.smoothing_ratio)
+        "kernel_ratio": Field("float", 2.0, "Heat kernel radius l as a multiple of the spacing (<= snow.smoothing_ratio).", "", lo=1.0, hi=4.0),
+        # convection coefficient c of eq. (10); c A o is a rate [1/s]
+        "convection": _nonneg("Convection coefficient c of eq. (10); with the particle area A = pi s^2, c A o is a rate.", 3000.0, "1/(m^2 s)", hi=1e12),
+        # air temperature T_e [°C] (used when air_temperature_curve is empty)
+        "air_temperature": Field("float", 0.0, "Air temperature T_e (constant).", "°C", lo=-273.15, hi=1e4),
+        # air temperature over time: [[t0, T0], [t1, T1], ...], piecewise linear, held at the ends
+        "air_temperature_curve": Field("curve", [], "Air temperature over time as [[t, T], ...] (s, °C), piecewise linear; overrides air_temperature when given.", "s, °C", lo=-1e6, hi=1e6),
+    },
+)
+
+SCRIPT_PHASE = Section(
+    "A phase of prescribed motion: from `start` on (until the next phase) the body moves with these velocities.",
+    {
+        # time the phase begins [s]
+        "start": _nonneg("Simulated time at which the phase begins.", REQUIRED, "s", hi=1e6),
+        # linear velocity of the centre of mass [m/s]
+        "velocity": Field("vec3", [0.0, 0.0, 0.0], "Velocity of the centre of mass.", "m/s", lo=-1e4, hi=1e4),
+        # angular velocity [rad/s]
+        "angular_velocity": Field("vec3", [0.0, 0.0, 0.0], "Angular velocity (world frame).", "rad/s", lo=-1e4, hi=1e4),
+    },
+)
+
+BODY = Section(
+    "A rigid body sampled with particles on the snow lattice.",
+    {
+        # free-text name
+        "name": Field("str", "body", "Name of the body (used in outputs)."),
+        # primitive shape
+        "shape": Field("choice", REQUIRED, "Shape of the body.", choices=("box", "sphere")),
+        # box: full edge lengths [m]
+        "size": Field("vec3", [0.1, 0.1, 0.1], "Box edge lengths (shape = 'box').", "m", lo=0.0, hi=1e4),
+        # sphere: radius [m]
+        "radius": _pos("Sphere radius (shape = 'sphere').", 0.05, "m", hi=1e4),
+        # centre of the body's lattice at t = 0 [m]
+        "position": Field("vec3", REQUIRED, "Centre of the body at t = 0.", "m", lo=-1e4, hi=1e4),
+        # rotation at t = 0, XYZ Euler angles [degrees]
+        "rotation": Field("vec3", [0.0, 0.0, 0.0], "Rotation at t = 0 as XYZ Euler angles.", "deg", lo=-1e4, hi=1e4),
+        # initial velocity [m/s]
+        "velocity": Field("vec3", [0.0, 0.0, 0.0], "Initial velocity.", "m/s", lo=-1e4, hi=1e4),
+        # initial angular velocity [rad/s]
+        "angular_velocity": Field("vec3", [0.0, 0.0, 0.0], "Initial angular velocity (world frame).", "rad/s", lo=-1e4, hi=1e4),
+        # 'dynamic' (gravity + snow reactions) or 'scripted' (script phases from t = 0)
+        "motion": Field("choice", "dynamic", "'dynamic': moved by gravity and the snow; it follows `script` phases once the first starts. 'scripted': follows `script` from t = 0.", choices=("dynamic", "scripted")),
+        # density of the body material [kg/m^3]
+        "density": Field("float", 1000.0, "Density of the body.", "kg/m^3", lo=1.0, hi=1e5),
+        # initial temperature [°C]
+        "temperature": Field("float", 20.0, "Initial temperature.", "°C", lo=-273.15, hi=1e4),
+        # conduction coefficient k of eq. (9) [m^2/s]
+        "conductivity": _nonneg("Conduction coefficient k of eq. (9).", 1e-3, "m^2/s", hi=1e3),
+        # Coulomb friction mu_f of the snow contact, eq. (7)
+        "friction": _nonneg("Coulomb friction coefficient mu_f of the snow-body contact.", 0.5, "", hi=10.0),
+        "script": TableArray("Phases of prescribed motion ([[bodies.script]]), in increasing start time.", SCRIPT_PHASE),
     },
 )
 
@@ -201,6 +269,8 @@ REGION = Section(
         "velocity": Field("vec3", [0.0, 0.0, 0.0], "Initial velocity of the region's particles.", "m/s", lo=-1e4, hi=1e4),
         # random displacement of each particle, as a fraction of the spacing
         "jitter": Field("float", 0.0, "Random displacement of each particle as a fraction of the spacing.", "", lo=0.0, hi=0.5),
+        # initial temperature [°C]; default: snow.temperature
+        "temperature": Field("float", None, "Initial temperature (default: snow.temperature).", "°C", lo=-273.15, hi=1e4),
     },
 )
 
@@ -214,7 +284,9 @@ SCENE = Section(
         "simulation": SIMULATION,
         "domain": DOMAIN,
         "snow": SNOW,
+        "heat": HEAT,
         "regions": TableArray("Regions filled with snow ([[regions]] tables).", REGION, min_items=1),
+        "bodies": TableArray("Rigid bodies ([[bodies]] tables).", BODY),
     },
 )
 
@@ -229,7 +301,7 @@ def defaults(section: Section = SCENE) -> dict:
     for key, f in section.fields.items():
         if isinstance(f, Section):
             out[key] = defaults(f)
-        elif isinstance(f, Field) and f.default is not REQUIRED:
+        elif isinstance(f, Field) and f.default is not REQUIRED and f.default is not None:
             out[key] = _copy(f.default)
     return out
 
@@ -259,9 +331,11 @@ def _json_field(f: Field) -> dict:
         d.update(type="string", enum=list(f.choices))
     elif f.kind == "choices":
         d.update(type="array", uniqueItems=True, items={"type": "string", "enum": list(f.choices)})
+    elif f.kind == "curve":
+        d.update(type="array", items={"type": "array", "minItems": 2, "maxItems": 2, "items": {"type": "number", **num}})
     else:  # pragma: no cover - programming error
         raise ValueError(f.kind)
-    if f.default is not REQUIRED:
+    if f.default is not REQUIRED and f.default is not None:
         d["default"] = _copy(f.default)
     return d
 
@@ -310,7 +384,8 @@ def markdown_reference() -> str:
             elif isinstance(f, TableArray):
                 subs.append((prefix + key + "[]", f.item))
             else:
-                default = "required" if f.default is REQUIRED else f"`{_fmt_default(f.default)}`"
+                default = ("required" if f.default is REQUIRED else "derived" if f.default is None
+                           else f"`{_fmt_default(f.default)}`")
                 rows.append(f"| `{key}` | {f.kind} | {f.unit or '-'} | {default} | {f.range_text()} | {f.doc} |")
         if rows:
             title = prefix.rstrip(".") or "(top level)"

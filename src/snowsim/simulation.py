@@ -3,12 +3,17 @@
 Step (paper §2.6, symplectic Euler):
 
 1. sort particles into neighbour-grid cell order, build the neighbour list;
-2. density by summation, pressure by the equation of state;
-3. shear rate -> effective viscosity (yield model), from the current velocity;
-4. acceleration = pressure + gravity + wall contact (+ viscosity if explicit);
-5. adaptive time step from the CFL, force, contact and (explicit) viscous limits;
-6. v* = v + dt a; implicit viscosity: solve for v_new, else v_new = v*;
-7. x += dt v_new; particles beyond a walled face are put back (counted).
+2. density by summation (snow and object particles alike), pressure;
+3. heat rates, eq. (9)-(10); shear rate -> effective viscosity (yield model);
+4. acceleration = pressure + gravity + walls + snow-object coupling (7)
+   (+ viscosity if explicit); the reactions on object particles are summed
+   into a force and torque per body;
+5. adaptive time step from the CFL, force, contact, heat and (explicit)
+   viscous limits;
+6. v* = v + dt a; implicit viscosity: solve for the snow's v_new (object
+   particles are fixed velocities in the solve), else v_new = v*;
+7. x += dt v_new, T += dt dT/dt; particles beyond a walled face are put back
+   (counted); bodies are integrated and their particles placed.
 """
 
 from __future__ import annotations
@@ -30,6 +35,8 @@ from .physics.viscosity_herschel_bulkley import (
     velocity_gradient,
     viscous_stress,
 )
+from .physics.coupling_bell2005 import coupling_forces
+from .physics.heat_conduction_convection import air_temperature, heat_rate, integrate_temperature
 from .physics.walls_bell2005 import project_into_box, wall_contact_acceleration, wall_density
 from .scene import Scene, load_scene
 
@@ -85,6 +92,9 @@ class Simulation:
         self._v_star = np.zeros((n, 3), dtype=dt)
         self._flags = np.zeros(n, dtype=np.int8)
         self._grad_w = np.zeros((self.grid.nbr.shape[0], 3), dtype=dt)
+        self._force_obj = np.zeros((n, 3), dtype=dt)
+        self._zero3 = np.zeros((n, 3), dtype=dt)
+        self._f_body = np.zeros((n, 3), dtype=dt)
         self._implicit = ImplicitViscosity(n, dt, md.cg_tolerance, md.cg_max_iterations) if md.implicit_viscosity else None
         self.stats = StepStats()
         self.last_limiter = ""
@@ -114,13 +124,30 @@ class Simulation:
         pressure_gravity_acceleration(st.rho, st.p, nbr_start, nbr, grad_w, md.pressure_scale, md.gravity, st.acc)
         wall_contact_acceleration(st.x, st.v, st.m, md.lo, md.hi, md.walled, md.radius, md.wall_k_r,
                                   md.wall_zeta, md.wall_friction, md.wall_zeta_t, st.acc)
+        if md.has_bodies:
+            coupling_forces(st.x, st.v, st.m, st.body, st.friction, nbr_start, nbr, md.radius, md.wall_k_r,
+                            md.wall_zeta, md.wall_zeta_t, st.acc, self._force_obj)
+        if md.heat_enabled:
+            t_air = air_temperature(md.air_temperature_curve, md.air_temperature, st.time)
+            heat_rate(st.x, st.m, st.rho, st.T, st.k_cond, nbr_start, nbr, md.heat_radius, md.heat_lap_coef,
+                      md.rho0, md.rho_lone, md.convection_rate, t_air, st.exposure, st.dTdt)
+        self._a_visc[:] = 0.0
         if md.viscosity_enabled:
             velocity_gradient(st.v, nbr_start, nbr, grad_w, self._gradv)
             md.eta_kernel(self._gradv, md.mu, md.flow_index, md.yield_stress, md.regularisation, md.eta_max, st.eta)
-            if self._implicit is None:
+            if md.has_bodies:
+                integ.zero_on_objects(st.eta, st.body)  # bodies carry no viscous stress of their own
+            if self._implicit is None or md.has_bodies:
+                # explicit viscous force; with implicit viscosity only the bodies' reaction is used
                 viscous_stress(self._gradv, st.eta, self._tau)
                 stress_divergence_acceleration(st.rho, self._tau, nbr_start, nbr, grad_w, self._a_visc)
+            if self._implicit is None:
                 integ.add_into(st.acc, self._a_visc)
+        if md.has_bodies:
+            a_visc_bodies = self._a_visc if self._implicit is not None else self._zero3
+            integ.object_particle_forces(st.m, st.acc, a_visc_bodies, md.gravity, st.body, self._force_obj,
+                                         self._f_body)
+            st.bodies.accumulate(st.x, st.body, self._f_body)
         return nbr_start, nbr, grad_w
 
     def _time_step(self, t_limit: float) -> float:
@@ -138,6 +165,9 @@ class Simulation:
         }
         if md.viscosity_enabled and self._implicit is None:
             limits["viscosity"] = md.viscous_factor * md.h * md.h * integ.min_ratio(st.rho, st.eta)
+        if md.heat_enabled:
+            rate = md.k_cond_max / (md.heat_radius**2) * 20.0 + md.convection_rate
+            limits["heat"] = 0.5 / rate if rate > 0 else math.inf
         limiter = min(limits, key=limits.get)
         dt = limits[limiter]
         if dt < md.dt_min:
@@ -162,7 +192,8 @@ class Simulation:
         if self._implicit is not None and md.viscosity_enabled:
             integ.kick(st.v, st.acc, dt, self._v_star)
             st.v[:] = self._v_star  # initial guess
-            it = self._implicit.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_w, dt, self._v_star, st.v)
+            it = self._implicit.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_w, dt, self._v_star, st.v,
+                                      st.body, restore=not md.has_bodies)
             self.stats.cg_iterations += it
             self.stats.cg_iterations_max = max(self.stats.cg_iterations_max, it)
             self.stats.cg_unconverged += 0 if self._implicit.last_converged else 1
@@ -171,6 +202,11 @@ class Simulation:
         integ.drift(st.x, st.v, dt)
         project_into_box(st.x, st.v, md.lo, md.hi, md.walled, self._flags)
         self.stats.wall_corrections += int(self._flags.sum())
+        if md.heat_enabled:
+            integrate_temperature(st.T, st.dTdt, dt)
+        if md.has_bodies:
+            st.bodies.advance(dt, st.time, md.gravity)
+            st.bodies.set_particles(st.body, st.r_local, st.x, st.v)
         st.time += dt
         st.steps += 1
         self.stats.add_dt(dt, limiter)
@@ -239,7 +275,7 @@ class Simulation:
     def summary(self, wall_time: float, status: str = "completed", reason: str = "", frames: int = 0,
                 steps: int | None = None) -> dict:
         """Counts, timings and statistics of the run so far (see docs/output-format.md)."""
-        from .output import field_stats
+        from .output import body_summary, field_stats
 
         st, s = self.state, self.stats
         steps = s.steps if steps is None else steps
@@ -266,4 +302,5 @@ class Simulation:
             },
             "wall_corrections": s.wall_corrections,
             "fields": field_stats(st),
+            "bodies": body_summary(st),
         }

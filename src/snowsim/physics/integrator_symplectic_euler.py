@@ -59,3 +59,23 @@ def min_ratio(rho, eta):
         if eta[i] > 0.0:
             best = min(best, rho[i] / eta[i])
     return best
+
+
+@njit(parallel=True, cache=True)
+def zero_on_objects(a, body):
+    """a[i] = 0 where body[i] >= 0 (object particles)."""
+    for i in prange(a.shape[0]):
+        if body[i] >= 0:
+            a[i] = 0.0
+
+
+@njit(parallel=True, cache=True)
+def object_particle_forces(m, acc, a_visc, gravity, body, force_obj, out):
+    """out[i] = m_i (acc_i - g + a_visc_i) + force_obj_i for object particles, 0 for snow [N]."""
+    for i in prange(m.shape[0]):
+        if body[i] < 0:
+            for c in range(3):
+                out[i, c] = 0.0
+        else:
+            for c in range(3):
+                out[i, c] = m[i] * (acc[i, c] - gravity[c] + a_visc[i, c]) + force_obj[i, c]

@@ -206,15 +206,20 @@ def operator_finish(m, u, a_visc, inv_dt, out):
 
 
 @njit(parallel=True, cache=True)
-def cg_init(m, v_star, inv_dt, au, diag, r, z, p):
-    """r = b - A u with b = m v*/dt; z = p = r / d.  Returns (r.z, b.b/d)."""
+def cg_init(m, v_star, inv_dt, au, diag, body, r, z, p):
+    """r = b - A u with b = m v*/dt; z = p = r / d.  Returns (r.z, b.b/d).
+
+    Rows of object particles (body >= 0) are fixed velocities, not unknowns:
+    their residual is 0, so search directions never change them.
+    """
     rz = 0.0
     bb = 0.0
     for i in prange(r.shape[0]):
         di = diag[i]
+        free = 1.0 if body[i] < 0 else 0.0
         for c in range(3):
-            b = m[i] * v_star[i, c] * inv_dt
-            ri = b - au[i, c]
+            b = m[i] * v_star[i, c] * inv_dt * free
+            ri = b - au[i, c] * free
             r[i, c] = ri
             zi = ri / di
             z[i, c] = zi
@@ -234,14 +239,15 @@ def dot3(a, b):
 
 
 @njit(parallel=True, cache=True)
-def cg_update(alpha, p, ap, diag, u, r, z):
-    """u += alpha p; r -= alpha A p; z = r / d.  Returns r.z."""
+def cg_update(alpha, p, ap, diag, body, u, r, z):
+    """u += alpha p; r -= alpha A p (free rows only); z = r / d.  Returns r.z."""
     rz = 0.0
     for i in prange(u.shape[0]):
         di = diag[i]
+        free = 1.0 if body[i] < 0 else 0.0
         for c in range(3):
             u[i, c] += alpha * p[i, c]
-            ri = r[i, c] - alpha * ap[i, c]
+            ri = r[i, c] - alpha * ap[i, c] * free
             r[i, c] = ri
             zi = ri / di
             z[i, c] = zi
@@ -303,16 +309,19 @@ class ImplicitViscosity:
         stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
         operator_finish(m, u, self.a_visc, inv_dt, out)
 
-    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u):
+    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body, restore=True):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
-        u on entry is the initial guess (v_star is a good one).  Returns the
-        iteration count; ``last_converged`` says whether the tolerance was met.
+        u on entry is the initial guess (v_star is a good one); rows with
+        body >= 0 keep their value of u (prescribed velocities).  restore: shift
+        the result so sum m u = sum m v* (only valid without bodies, whose
+        viscous reaction changes the snow's momentum).  Returns the iteration
+        count; ``last_converged`` says whether the tolerance was met.
         """
         inv_dt = 1.0 / dt
         jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, self.diag)
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-        rz, bb = cg_init(m, v_star, inv_dt, self.ap, self.diag, self.r, self.z, self.p)
+        rz, bb = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
         # stop when the preconditioned residual has dropped by ``tol`` (relative to the
         # initial residual, i.e. the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
@@ -323,11 +332,12 @@ class ImplicitViscosity:
             if not pap > 0.0:
                 break
             alpha = rz / pap
-            rz_new = cg_update(alpha, self.p, self.ap, self.diag, u, self.r, self.z)
+            rz_new = cg_update(alpha, self.p, self.ap, self.diag, body, u, self.r, self.z)
             cg_direction(rz_new / rz, self.z, self.p)
             rz = rz_new
             it += 1
-        restore_momentum(m, v_star, u)
+        if restore:
+            restore_momentum(m, v_star, u)
         self.last_iterations = it
         self.last_converged = bool(rz <= target)
         return it

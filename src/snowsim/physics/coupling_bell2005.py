@@ -1,0 +1,70 @@
+"""Snow-object coupling, eq. (7), after Bell, Yu & Mucha 2005.
+
+For a snow particle i and an object particle j (each of radius r = s/2) with
+overlap ``xi = 2r - |x_ij|`` > 0 and normal ``n = (x_i - x_j)/|x_ij|``:
+
+* repulsion ``f_n = k_r xi n``, damping ``f_d = -k_d (v_ij . n) n``
+  (normal part clamped at 0: contact pushes, never pulls);
+* friction ``f_u = -min(mu_f |f_n + f_d|, k_t |v_t|) v_t/|v_t|``, v_t the
+  tangential part of v_ij = v_i - v_j, mu_f the body's friction;
+* ``k_d = 2 zeta sqrt(k_r m)``, ``k_t = 2 zeta_t sqrt(k_r m)`` with m the mean
+  SPH mass of the pair.
+
+The pair force is antisymmetric (f_ji = -f_ij), so the equal and opposite force
+acts on the object particle, and from there (with its torque) on the body.
+Pairs of two snow or two object particles are skipped.
+"""
+
+import math
+
+from numba import njit, prange
+
+
+@njit(parallel=True, cache=True)
+def coupling_forces(x, v, m, body, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, acc, force_obj):
+    """Snow i: acc[i] += F_i / m_i.  Object i: force_obj[i] = F_i [N] (overwritten)."""
+    for i in prange(x.shape[0]):
+        snow_i = body[i] < 0
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            if (body[j] < 0) == snow_i:
+                continue
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            ov = 2.0 * radius - r
+            if ov <= 0.0 or r <= 0.0:
+                continue
+            nx, ny, nz = dx / r, dy / r, dz / r
+            wx = v[i, 0] - v[j, 0]
+            wy = v[i, 1] - v[j, 1]
+            wz = v[i, 2] - v[j, 2]
+            vn = wx * nx + wy * ny + wz * nz
+            meff = 0.5 * (m[i] + m[j])
+            root = math.sqrt(k_r * meff)
+            fn = k_r * ov - 2.0 * zeta * root * vn
+            if fn < 0.0:
+                fn = 0.0
+            tx, ty, tz = wx - vn * nx, wy - vn * ny, wz - vn * nz
+            vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+            fx += fn * nx
+            fy += fn * ny
+            fz += fn * nz
+            if vt > 0.0:
+                ft = min(max(friction[i], friction[j]) * fn, 2.0 * zeta_t * root * vt) / vt
+                fx -= ft * tx
+                fy -= ft * ty
+                fz -= ft * tz
+        if snow_i:
+            acc[i, 0] += fx / m[i]
+            acc[i, 1] += fy / m[i]
+            acc[i, 2] += fz / m[i]
+        else:
+            force_obj[i, 0] = fx
+            force_obj[i, 1] = fy
+            force_obj[i, 2] = fz

@@ -1,0 +1,73 @@
+"""Heat: conduction between all particles, eq. (9), and convection with the air, eq. (10).
+
+Conduction (SPH Laplacian with the viscosity kernel of Müller 2003, radius l)::
+
+    dT_i/dt = sum_j (k_i + k_j)/2 V_j (T_j - T_i) lap W_visc(r_ij, l),   V_j = m_j / rho_j
+
+k acts as a diffusivity [m^2/s]: for T = |x|^2 the kernel's second moment gives
+lap T = 6 exactly in the continuum.  The pair term V_i V_j (k_i + k_j)/2 L_ij
+(T_j - T_i) is antisymmetric, so sum_i V_i T_i is conserved by conduction.
+
+Convection (surface particles only)::
+
+    dT_i/dt = c A o_i (T_e - T_i),   A = pi s^2 (surface of a sphere of diameter s)
+
+Exposure o_i (fraction of the particle open to the air) from the kernel fill:
+``o_i = clamp((1 - rho_i/rho_0) / (1 - rho_lone/rho_0), 0, 1)`` with
+``rho_lone = m W_poly6(0)`` the density of a lone particle.  A particle deep in
+snow or in a body (rho_i >= rho_0) has o = 0, a lone particle o = 1, a particle
+on a flat free surface about 1/2 (tested).  The density includes the walls'
+ghost lattice, so snow lying against a wall is not exposed there.
+"""
+
+import math
+
+from numba import njit, prange
+
+from .sph_kernels_mueller2003 import visc_laplacian
+
+
+@njit(parallel=True, cache=True)
+def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, rho_lone, conv_rate, t_air,
+              exposure, dTdt):
+    """dTdt[i] = conduction (9) + convection (10) [K/s]; exposure[i] = o_i.
+
+    conv_rate: c A [1/s]; t_air: T_e [°C].
+    """
+    inv_span = 1.0 / (1.0 - rho_lone / rho0)
+    for i in prange(x.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        ti, ki = T[i], k_cond[i]
+        acc = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if r < l:
+                acc += 0.5 * (ki + k_cond[j]) * m[j] / rho[j] * (T[j] - ti) * visc_laplacian(r, l, lap_coef)
+        o = (1.0 - rho[i] / rho0) * inv_span
+        o = min(max(o, 0.0), 1.0)
+        exposure[i] = o
+        dTdt[i] = acc + conv_rate * o * (t_air - ti)
+
+
+@njit(parallel=True, cache=True)
+def integrate_temperature(T, dTdt, dt):
+    """T += dt dT/dt (explicit Euler)."""
+    for i in prange(T.shape[0]):
+        T[i] += dt * dTdt[i]
+
+
+def air_temperature(curve, constant, t):
+    """T_e at time t: piecewise linear through ``curve`` ([[t, T], ...]), held at its ends;
+    the constant when the curve is empty."""
+    if not curve:
+        return constant
+    if t <= curve[0][0]:
+        return curve[0][1]
+    for (t0, y0), (t1, y1) in zip(curve, curve[1:]):
+        if t <= t1:
+            return y0 + (y1 - y0) * (t - t0) / (t1 - t0)
+    return curve[-1][1]

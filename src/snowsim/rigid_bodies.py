@@ -1,0 +1,160 @@
+"""Rigid bodies sampled with particles: mass properties, state, integration.
+
+A body's particles keep fixed offsets ``r_local`` (body frame, from the centre
+of mass).  World position ``x_j = X + R(q) r_local_j``, velocity
+``v_j = V + omega x (x_j - X)``.  State per body: X centre of mass [m], q unit
+quaternion (w, x, y, z), V [m/s], L angular momentum [kg m^2/s] (world);
+``omega = I_world^-1 L`` with ``I_world = R I_body R^T``.  Storing L (not omega)
+makes a torque-free body keep its angular momentum exactly.
+
+Dynamic bodies (symplectic Euler with the snow's dt)::
+
+    V += dt (F / M + g);  L += dt tau;  X += dt V;  q += dt/2 (0, omega) q, normalised
+
+F, tau: sums of the forces (snow pressure, viscosity, Bell-2005 contact, walls)
+on the body's particles and their torques about X.  Scripted bodies (and a
+dynamic body once its first script phase has started) move with the velocity
+and angular velocity of the phase in force.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+def quat_from_euler_xyz(deg) -> np.ndarray:
+    """Quaternion of rotating about x, then y, then z (fixed axes) by the angles [deg]."""
+    ax, ay, az = (math.radians(a) / 2 for a in deg)
+    qx = np.array([math.cos(ax), math.sin(ax), 0, 0])
+    qy = np.array([math.cos(ay), 0, math.sin(ay), 0])
+    qz = np.array([math.cos(az), 0, 0, math.sin(az)])
+    return quat_mul(qz, quat_mul(qy, qx))
+
+
+def quat_mul(a, b) -> np.ndarray:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def mass_properties(r_local: np.ndarray, particle_mass: float, spacing: float):
+    """(M, I_body) of point masses at r_local (offsets from their centre of mass), each
+    also carrying the inertia m s^2 / 6 of its own cube of side s."""
+    n = len(r_local)
+    r2 = (r_local**2).sum(1)
+    inertia = particle_mass * (np.eye(3) * r2.sum() - r_local.T @ r_local)
+    inertia += np.eye(3) * n * particle_mass * spacing**2 / 6.0
+    return n * particle_mass, inertia
+
+
+@njit(parallel=True, cache=True)
+def rigid_particle_kinematics(body, r_local, X, R, V, W, x, v):
+    """x_j = X_b + R_b r_j, v_j = V_b + W_b x (R_b r_j) for every object particle j."""
+    for i in prange(body.shape[0]):
+        b = body[i]
+        if b < 0:
+            continue
+        rx = R[b, 0, 0] * r_local[i, 0] + R[b, 0, 1] * r_local[i, 1] + R[b, 0, 2] * r_local[i, 2]
+        ry = R[b, 1, 0] * r_local[i, 0] + R[b, 1, 1] * r_local[i, 1] + R[b, 1, 2] * r_local[i, 2]
+        rz = R[b, 2, 0] * r_local[i, 0] + R[b, 2, 1] * r_local[i, 1] + R[b, 2, 2] * r_local[i, 2]
+        x[i, 0] = X[b, 0] + rx
+        x[i, 1] = X[b, 1] + ry
+        x[i, 2] = X[b, 2] + rz
+        v[i, 0] = V[b, 0] + W[b, 1] * rz - W[b, 2] * ry
+        v[i, 1] = V[b, 1] + W[b, 2] * rx - W[b, 0] * rz
+        v[i, 2] = V[b, 2] + W[b, 0] * ry - W[b, 1] * rx
+
+
+class RigidBodies:
+    """State and parameters of all bodies (arrays over bodies, float64).
+
+    X, V, L: (nb, 3); q: (nb, 4); M: (nb,) [kg]; I_body: (nb, 3, 3) [kg m^2];
+    scripts: per body a list of (start [s], velocity (3,), angular velocity (3,));
+    starts_scripted: per body, True when scripted from t = 0.
+    """
+
+    def __init__(self, names, X, q, V, omega, M, I_body, scripts, starts_scripted):
+        self.names = list(names)
+        self.n = len(self.names)
+        self.X = np.asarray(X, dtype=np.float64).reshape(-1, 3)
+        self.q = np.asarray(q, dtype=np.float64).reshape(-1, 4)
+        self.V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+        self.M = np.asarray(M, dtype=np.float64)
+        self.I_body = np.asarray(I_body, dtype=np.float64).reshape(-1, 3, 3)
+        self.I_body_inv = np.linalg.inv(self.I_body) if self.n else self.I_body
+        self.scripts = scripts
+        self.starts_scripted = starts_scripted
+        self.L = np.zeros((self.n, 3))
+        self.force = np.zeros((self.n, 3))
+        self.torque = np.zeros((self.n, 3))
+        R = self.rotations()
+        for b in range(self.n):
+            self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ np.asarray(omega[b], dtype=np.float64)
+
+    def rotations(self) -> np.ndarray:
+        return np.array([quat_to_matrix(q) for q in self.q]).reshape(-1, 3, 3)
+
+    def omegas(self, R=None) -> np.ndarray:
+        R = self.rotations() if R is None else R
+        return np.array([R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b] for b in range(self.n)]).reshape(-1, 3)
+
+    def phase(self, b: int, t: float):
+        """The script phase in force for body b at time t, or None (dynamic)."""
+        active = None
+        for ph in self.scripts[b]:
+            if ph[0] <= t + 1e-12:
+                active = ph
+        return active
+
+    def accumulate(self, x, body, f):
+        """Net force and torque about X of the particle forces f [N], (n, 3), per body."""
+        sel = body >= 0
+        if not sel.any():
+            self.force[:] = 0
+            self.torque[:] = 0
+            return
+        b = body[sel]
+        fs = f[sel].astype(np.float64)
+        r = x[sel].astype(np.float64) - self.X[b]
+        tq = np.cross(r, fs)
+        for c in range(3):
+            self.force[:, c] = np.bincount(b, weights=fs[:, c], minlength=self.n)
+            self.torque[:, c] = np.bincount(b, weights=tq[:, c], minlength=self.n)
+
+    def advance(self, dt: float, t: float, gravity):
+        """Integrate every body over [t, t + dt]."""
+        g = np.asarray(gravity, dtype=np.float64)
+        R = self.rotations()
+        for b in range(self.n):
+            ph = self.phase(b, t)
+            if ph is None:
+                self.V[b] += dt * (self.force[b] / self.M[b] + g)
+                self.L[b] += dt * self.torque[b]
+                w = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]
+            else:
+                self.V[b] = ph[1]
+                w = np.asarray(ph[2], dtype=np.float64)
+                self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ w
+            self.X[b] += dt * self.V[b]
+            q = self.q[b] + 0.5 * dt * quat_mul(np.array([0.0, *w]), self.q[b])
+            self.q[b] = q / np.linalg.norm(q)
+
+    def set_particles(self, body, r_local, x, v):
+        """Place the object particles where the bodies are (positions and velocities)."""
+        if self.n == 0:
+            return
+        R = self.rotations()
+        rigid_particle_kinematics(body, r_local, self.X, R, self.V, self.omegas(R), x, v)
