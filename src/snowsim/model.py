@@ -42,16 +42,22 @@ def lattice_mass(rho0: float, spacing: float, h: float) -> float:
     return rho0 / w
 
 
+def flat_surface_density(spacing: float, h: float, mass: float) -> float:
+    """poly6 density of a particle in the top layer of a half-infinite cubic lattice [kg/m^3]."""
+    k = int(math.ceil(h / spacing))
+    r = np.arange(-k, k + 1) * spacing
+    zr = np.arange(0, k + 1) * spacing  # the particle's own layer and those below it
+    gx, gy, gz = np.meshgrid(r, r, zr, indexing="ij")
+    r2 = gx**2 + gy**2 + gz**2
+    return mass * kern.poly6_coef(h) * np.where(r2 < h * h, (h * h - r2) ** 3, 0.0).sum()
+
+
 def wall_plane_coef(rho0: float, spacing: float, h: float, mass: float) -> float:
     """Factor of ``walls_bell2005.wall_density`` that makes the first layer of a
     cubic lattice resting on a wall (centres s/2 from it) have density rho0:
     rho0 = (lattice sum over the half space) + coef * sum_k (h^2 - z_k^2)^4."""
     k = int(math.ceil(h / spacing))
-    r = np.arange(-k, k + 1) * spacing
-    zr = np.arange(0, k + 1) * spacing  # the particle's own layer and those above it
-    gx, gy, gz = np.meshgrid(r, r, zr, indexing="ij")
-    r2 = gx**2 + gy**2 + gz**2
-    half = mass * kern.poly6_coef(h) * np.where(r2 < h * h, (h * h - r2) ** 3, 0.0).sum()
+    half = flat_surface_density(spacing, h, mass)
     z = 0.5 * spacing + 0.5 * spacing + spacing * np.arange(k + 2)
     planes = np.where(z < h, (h * h - z * z) ** 4, 0.0).sum()
     return (rho0 - half) / planes
@@ -113,7 +119,8 @@ class Model:
     convection_rate: float = 0.0
     air_temperature: float = 0.0
     air_temperature_curve: list = field(default_factory=list)
-    rho_lone: float = 0.0
+    exposure_flat: float = 0.5
+    exposure_lone: float = 1.0
     k_cond_max: float = 0.0
     has_bodies: bool = False
 
@@ -269,7 +276,8 @@ def build(scene: Scene) -> tuple[Model, State]:
         convection_rate=heat["convection"] * math.pi * s * s,
         air_temperature=heat["air_temperature"],
         air_temperature_curve=[tuple(p) for p in heat["air_temperature_curve"]],
-        rho_lone=mass * kern.poly6_coef(h) * h**6,
+        exposure_flat=1.0 - flat_surface_density(s, h, mass) / snow["density"],
+        exposure_lone=1.0 - mass * kern.poly6_coef(h) * h**6 / snow["density"],
         k_cond_max=float(max(np.concatenate(kc).max(initial=0.0), 0.0)),
         has_bodies=bodies.n > 0,
     )

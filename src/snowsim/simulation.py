@@ -130,7 +130,7 @@ class Simulation:
         if md.heat_enabled:
             t_air = air_temperature(md.air_temperature_curve, md.air_temperature, st.time)
             heat_rate(st.x, st.m, st.rho, st.T, st.k_cond, nbr_start, nbr, md.heat_radius, md.heat_lap_coef,
-                      md.rho0, md.rho_lone, md.convection_rate, t_air, st.exposure, st.dTdt)
+                      md.rho0, md.exposure_flat, md.exposure_lone, md.convection_rate, t_air, st.exposure, st.dTdt)
         self._a_visc[:] = 0.0
         if md.viscosity_enabled:
             velocity_gradient(st.v, nbr_start, nbr, grad_w, self._gradv)

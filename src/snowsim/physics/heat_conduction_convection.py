@@ -12,11 +12,18 @@ Convection (surface particles only)::
 
     dT_i/dt = c A o_i (T_e - T_i),   A = pi s^2 (surface of a sphere of diameter s)
 
-Exposure o_i (fraction of the particle open to the air) from the kernel fill:
-``o_i = clamp((1 - rho_i/rho_0) / (1 - rho_lone/rho_0), 0, 1)`` with
-``rho_lone = m W_poly6(0)`` the density of a lone particle.  A particle deep in
-snow or in a body (rho_i >= rho_0) has o = 0, a lone particle o = 1, a particle
-on a flat free surface about 1/2 (tested).  The density includes the walls'
+Exposure o_i (fraction of the particle open to the air) from the kernel fill
+deficit ``f_i = 1 - rho_i / rho_0`` (the share of the kernel not covered by
+matter), mapped piecewise linearly through three calibration points:
+
+* ``f_0 = EXPOSURE_DEADBAND`` -> o = 0 (the slight deficit of disordered or
+  rounded interior particles does not count as air),
+* ``f_flat`` -> o = 1/2: the deficit of the top layer of a cubic lattice (a flat
+  free surface), computed from the lattice sum (``model.flat_surface_density``),
+* ``f_lone = 1 - m W_poly6(0) / rho_0`` -> o = 1: a lone particle,
+
+clamped to [0, 1].  A particle deep in snow or in a body has o = 0, a lone
+particle o = 1, a particle on a flat free surface 1/2 (tested).  The density includes the walls'
 ghost lattice, so snow lying against a wall is not exposed there.
 """
 
@@ -26,15 +33,29 @@ from numba import njit, prange
 
 from .sph_kernels_mueller2003 import visc_laplacian
 
+EXPOSURE_DEADBAND = 0.02
+"""Kernel-fill deficit (fraction of rho_0) below which a particle counts as not exposed."""
+
+
+@njit(inline="always", cache=True)
+def exposure_fraction(f, f_flat, f_lone):
+    """o from the kernel-fill deficit f: 0 at the dead band, 1/2 at f_flat, 1 at f_lone."""
+    f0 = EXPOSURE_DEADBAND
+    if f <= f0:
+        return 0.0
+    if f <= f_flat:
+        return 0.5 * (f - f0) / (f_flat - f0)
+    return min(0.5 + 0.5 * (f - f_flat) / (f_lone - f_flat), 1.0)
+
 
 @njit(parallel=True, cache=True)
-def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, rho_lone, conv_rate, t_air,
+def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, f_flat, f_lone, conv_rate, t_air,
               exposure, dTdt):
     """dTdt[i] = conduction (9) + convection (10) [K/s]; exposure[i] = o_i.
 
+    f_flat, f_lone: kernel-fill deficits of a flat surface and a lone particle;
     conv_rate: c A [1/s]; t_air: T_e [°C].
     """
-    inv_span = 1.0 / (1.0 - rho_lone / rho0)
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         ti, ki = T[i], k_cond[i]
@@ -47,8 +68,7 @@ def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, rho_lone,
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
             if r < l:
                 acc += 0.5 * (ki + k_cond[j]) * m[j] / rho[j] * (T[j] - ti) * visc_laplacian(r, l, lap_coef)
-        o = (1.0 - rho[i] / rho0) * inv_span
-        o = min(max(o, 0.0), 1.0)
+        o = exposure_fraction(1.0 - rho[i] / rho0, f_flat, f_lone)
         exposure[i] = o
         dTdt[i] = acc + conv_rate * o * (t_air - ti)
 
