@@ -97,26 +97,30 @@ def _ghost_planes(d, h, spacing):
 
 
 @njit(parallel=True, cache=True)
-def wall_density(x, lo, hi, walled, h, spacing, plane_coef, rho):
-    """rho[i] += density of the (virtual) snow lattice continued beyond each walled face.
+def wall_density(x, lo, hi, walled, h, spacing, plane_coef, rho0, rho):
+    """rho[i] += density of the (virtual) snow lattice continued beyond the walled faces.
 
-    Each ghost plane at distance z contributes ``plane_coef (h^2 - z^2)^4``,
-    the poly6 kernel integrated over a plane of particles (areal density
-    1/s^2); ``plane_coef`` is calibrated so that a particle of a lattice
-    resting on a wall gets exactly rho_0 (``model.wall_plane_coef``).  Without
-    it, particles within h of a wall would lack density, carry no pressure and
-    the interior would have to carry their weight.
+    A ghost plane at distance z contributes ``plane_coef (h^2 - z^2)^4``, the
+    poly6 kernel integrated over a plane of particles (areal density 1/s^2);
+    ``plane_coef`` is calibrated so that a particle of a lattice resting on a
+    wall gets exactly rho_0 (``model.wall_plane_coef``).  Near an edge or a
+    corner the ghost regions of two or three walls overlap; they are combined
+    as ``rho_0 (1 - prod_k (1 - rho_k / rho_0))`` (inclusion-exclusion, exact
+    for a separable kernel) instead of summed, which would count the overlap
+    twice and push corner particles off the walls.  Without this term,
+    particles within h of a wall would lack density, carry no pressure and the
+    interior would have to carry their weight.
     """
     for i in prange(x.shape[0]):
-        acc = 0.0
+        keep = 1.0
         for a in range(3):
             if walled[2 * a] != 0:
                 d = x[i, a] - lo[a]
                 if d < h:
-                    acc += _ghost_planes(d, h, spacing)
+                    keep *= 1.0 - min(plane_coef * _ghost_planes(d, h, spacing) / rho0, 1.0)
             if walled[2 * a + 1] != 0:
                 d = hi[a] - x[i, a]
                 if d < h:
-                    acc += _ghost_planes(d, h, spacing)
-        if acc > 0.0:
-            rho[i] += plane_coef * acc
+                    keep *= 1.0 - min(plane_coef * _ghost_planes(d, h, spacing) / rho0, 1.0)
+        if keep < 1.0:
+            rho[i] += rho0 * (1.0 - keep)
