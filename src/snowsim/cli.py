@@ -11,6 +11,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_INTERRUPTED = 0, 2, 3, 130
 
@@ -46,6 +47,14 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--fps", type=_positive("--fps"), help="override simulation.fps [frames per simulated s]")
     r.add_argument("--overwrite", action="store_true", help="replace the frames of an earlier run in --out")
     r.add_argument("--quiet", action="store_true", help="no progress display")
+
+    rd = sub.add_parser("render", help="PNG frames, an MP4 and a temperature plot of a run folder")
+    rd.add_argument("out", help="a run folder written by `snowsim run`")
+    rd.add_argument("--tmin", type=float, help="temperature at the blue end [°C] (default: from the scene)")
+    rd.add_argument("--tmax", type=float, help="temperature at the red end [°C] (default: from the scene)")
+    rd.add_argument("--every", type=int, default=1, help="render every k-th frame (default 1)")
+    rd.add_argument("--no-video", action="store_true", help="PNG frames and plot only")
+    rd.add_argument("--quiet", action="store_true", help="no progress display")
 
     sub.add_parser("scenes", help="list the built-in scenes")
 
@@ -114,7 +123,28 @@ def _cmd_run(args) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"run": _cmd_run, "scenes": _cmd_scenes, "validate": _cmd_validate, "schema": _cmd_schema}
+def _cmd_render(args) -> int:
+    try:
+        from .render import RenderError, render_run
+    except ImportError as e:  # pragma: no cover - depends on the installation
+        return _error(f"rendering needs matplotlib, imageio and imageio-ffmpeg ({e}): pip install -e '.[render]'",
+                      EXIT_INPUT)
+    if args.every < 1:
+        return _error("--every must be >= 1", EXIT_INPUT)
+    try:
+        written = render_run(args.out, args.tmin, args.tmax, every=args.every, progress=not args.quiet,
+                             video=not args.no_video)
+    except RenderError as e:
+        return _error(str(e), EXIT_INPUT)
+    except ImportError as e:
+        return _error(f"rendering needs matplotlib, imageio and imageio-ffmpeg ({e}): pip install -e '.[render]'",
+                      EXIT_INPUT)
+    print(f"{len(written['frames'])} frames in {Path(args.out) / 'render'}; plot: {written['plot']}"
+          + (f"; video: {written['video']}" if "video" in written else ""))
+    return EXIT_OK
+
+
+_COMMANDS = {"run": _cmd_run, "render": _cmd_render, "scenes": _cmd_scenes, "validate": _cmd_validate, "schema": _cmd_schema}
 
 
 if __name__ == "__main__":  # pragma: no cover

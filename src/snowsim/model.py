@@ -42,14 +42,31 @@ def lattice_mass(rho0: float, spacing: float, h: float) -> float:
     return rho0 / w
 
 
+def _lattice_density(spacing: float, h: float, mass: float, open_axes: int) -> float:
+    """poly6 density of a lattice particle whose lattice stops at its own layer
+    along the first ``open_axes`` axes (0: bulk, 1: flat surface, 2: edge)."""
+    k = int(math.ceil(h / spacing))
+    full = np.arange(-k, k + 1) * spacing
+    half = np.arange(0, k + 1) * spacing  # the particle's own layer and those on one side
+    axes = [half if a < open_axes else full for a in range(3)]
+    g = np.meshgrid(*axes, indexing="ij")
+    r2 = sum(c**2 for c in g)
+    return mass * kern.poly6_coef(h) * np.where(r2 < h * h, (h * h - r2) ** 3, 0.0).sum()
+
+
 def flat_surface_density(spacing: float, h: float, mass: float) -> float:
     """poly6 density of a particle in the top layer of a half-infinite cubic lattice [kg/m^3]."""
+    return _lattice_density(spacing, h, mass, 1)
+
+
+def wall_edge_coef(rho0: float, spacing: float, h: float, mass: float, plane_coef: float) -> float:
+    """gamma of ``walls_bell2005.wall_density``: a lattice particle in the edge of two
+    walls (s/2 from each) gets rho0 = rho_edge + rho0 (2 f - gamma f^2)."""
     k = int(math.ceil(h / spacing))
-    r = np.arange(-k, k + 1) * spacing
-    zr = np.arange(0, k + 1) * spacing  # the particle's own layer and those below it
-    gx, gy, gz = np.meshgrid(r, r, zr, indexing="ij")
-    r2 = gx**2 + gy**2 + gz**2
-    return mass * kern.poly6_coef(h) * np.where(r2 < h * h, (h * h - r2) ** 3, 0.0).sum()
+    z = spacing + spacing * np.arange(k + 2)
+    f = plane_coef * np.where(z < h, (h * h - z * z) ** 4, 0.0).sum() / rho0
+    edge = _lattice_density(spacing, h, mass, 2) / rho0
+    return (edge + 2 * f - 1.0) / (f * f)
 
 
 def wall_plane_coef(rho0: float, spacing: float, h: float, mass: float) -> float:
@@ -101,6 +118,7 @@ class Model:
     hi: np.ndarray
     walled: np.ndarray
     wall_plane_coef: float
+    wall_edge_coef: float
     wall_k_r: float
     wall_zeta: float
     wall_friction: float
@@ -258,6 +276,7 @@ def build(scene: Scene) -> tuple[Model, State]:
         hi=np.asarray(dom["max"], dtype=dtype),
         walled=np.array([f in dom["walls"] for f in WALL_FACES], dtype=np.int8),
         wall_plane_coef=wall_plane_coef(snow["density"], s, h, mass),
+        wall_edge_coef=wall_edge_coef(snow["density"], s, h, mass, wall_plane_coef(snow["density"], s, h, mass)),
         wall_k_r=wall["stiffness"] * s,
         wall_zeta=wall["damping_ratio"],
         wall_friction=wall["friction"],

@@ -17,8 +17,9 @@ def _hms(s: float) -> str:
 class Progress:
     """frame k/N, simulated time, steps/s and ETA."""
 
-    def __init__(self, total: int, enabled: bool = True, stream=None):
+    def __init__(self, total: int, enabled: bool = True, stream=None, rate_unit: str = "steps/s"):
         self.total = max(total, 1)
+        self.rate_unit = rate_unit
         self.enabled = enabled
         self.stream = stream or sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
@@ -26,6 +27,7 @@ class Progress:
         self._drawn = False
 
     def update(self, k: int, sim_time: float, steps_per_s: float, elapsed: float):
+        """Frame k of total done at simulated time sim_time; steps_per_s in ``rate_unit``."""
         if not self.enabled:
             return
         frac = k / self.total
@@ -33,7 +35,7 @@ class Progress:
         width = 24
         bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
         line = (f"[{bar}] frame {k}/{self.total}  t = {sim_time:.4f} s  "
-                f"{steps_per_s:,.0f} steps/s  elapsed {_hms(elapsed)}  ETA {_hms(eta)}")
+                f"{steps_per_s:,.0f} {self.rate_unit}  elapsed {_hms(elapsed)}  ETA {_hms(eta)}")
         if self.tty:
             self.stream.write("\r" + line)
             self._drawn = True

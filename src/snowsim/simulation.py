@@ -115,7 +115,8 @@ class Simulation:
         md, st = self.model, self.state
         nbr_start, nbr = self.grid.build(st.x)
         density_summation(st.x, st.m, nbr_start, nbr, md.h * md.h, md.poly6_coef, st.rho)
-        wall_density(st.x, md.lo, md.hi, md.walled, md.h, md.spacing, md.wall_plane_coef, md.rho0, st.rho)
+        wall_density(st.x, md.lo, md.hi, md.walled, md.h, md.spacing, md.wall_plane_coef, md.wall_edge_coef,
+                     md.rho0, st.rho)
         equation_of_state(st.rho, md.rho0, md.stiffness, md.clamp_negative, st.p)
         if self._grad_w.shape[0] < nbr.shape[0]:
             self._grad_w = np.zeros((nbr.shape[0], 3), dtype=md.dtype)

@@ -97,30 +97,34 @@ def _ghost_planes(d, h, spacing):
 
 
 @njit(parallel=True, cache=True)
-def wall_density(x, lo, hi, walled, h, spacing, plane_coef, rho0, rho):
+def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho):
     """rho[i] += density of the (virtual) snow lattice continued beyond the walled faces.
 
     A ghost plane at distance z contributes ``plane_coef (h^2 - z^2)^4``, the
     poly6 kernel integrated over a plane of particles (areal density 1/s^2);
     ``plane_coef`` is calibrated so that a particle of a lattice resting on a
     wall gets exactly rho_0 (``model.wall_plane_coef``).  Near an edge or a
-    corner the ghost regions of two or three walls overlap; they are combined
-    as ``rho_0 (1 - prod_k (1 - rho_k / rho_0))`` (inclusion-exclusion, exact
-    for a separable kernel) instead of summed, which would count the overlap
-    twice and push corner particles off the walls.  Without this term,
-    particles within h of a wall would lack density, carry no pressure and the
-    interior would have to carry their weight.
+    corner the ghost regions of two or three walls overlap; with f_k the
+    ghost fraction (rho_k / rho_0) of wall k they are combined as
+    ``rho_0 (sum_k f_k - gamma sum_{k<l} f_k f_l)`` (inclusion-exclusion with
+    the overlap estimated from the product, gamma = ``edge_coef`` calibrated so
+    that a lattice particle in an edge gets exactly rho_0,
+    ``model.wall_edge_coef``).  Summing alone counts the overlap twice and
+    pushes edge particles off the walls.  Without the ghost density, particles
+    within h of a wall would lack density, carry no pressure and the interior
+    would have to carry their weight.
     """
     for i in prange(x.shape[0]):
-        keep = 1.0
-        for a in range(3):
-            if walled[2 * a] != 0:
-                d = x[i, a] - lo[a]
-                if d < h:
-                    keep *= 1.0 - min(plane_coef * _ghost_planes(d, h, spacing) / rho0, 1.0)
-            if walled[2 * a + 1] != 0:
-                d = hi[a] - x[i, a]
-                if d < h:
-                    keep *= 1.0 - min(plane_coef * _ghost_planes(d, h, spacing) / rho0, 1.0)
-        if keep < 1.0:
-            rho[i] += rho0 * (1.0 - keep)
+        s1 = 0.0
+        s2 = 0.0
+        for face in range(6):
+            if walled[face] == 0:
+                continue
+            a = face // 2
+            d = x[i, a] - lo[a] if face % 2 == 0 else hi[a] - x[i, a]
+            if d < h:
+                f = plane_coef * _ghost_planes(d, h, spacing) / rho0
+                s2 += s1 * f
+                s1 += f
+        if s1 > 0.0:
+            rho[i] += rho0 * max(s1 - edge_coef * s2, 0.0)

@@ -1,0 +1,193 @@
+"""``snowsim render OUT``: PNG frames, an MP4 and a temperature plot of a run.
+
+Particles are drawn from a fixed camera (orthographic, looking down at the
+domain from the front-right), far ones first, coloured by temperature with the
+paper's map (figure 1): cold = blue, middle = green, hot = red, piecewise
+linear in between.  Object particles are drawn larger with a dark outline.
+The colour range is the scene's (lowest and highest initial or air
+temperature) unless given.  Heavy imports (matplotlib, imageio) happen here
+only.  Output goes to ``OUT/render/``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+
+class RenderError(RuntimeError):
+    """The run folder cannot be rendered (message says why)."""
+
+
+def temperature_colours(T, t_min, t_max):
+    """RGB (n, 3) in [0, 1]: blue at t_min, green at the middle, red at t_max, piecewise linear."""
+    span = max(t_max - t_min, 1e-12)
+    u = np.clip((np.asarray(T, dtype=np.float64) - t_min) / span, 0.0, 1.0)
+    rgb = np.zeros((u.size, 3))
+    lo = u < 0.5
+    a = u[lo] * 2.0
+    rgb[lo, 1], rgb[lo, 2] = a, 1.0 - a
+    b = (u[~lo] - 0.5) * 2.0
+    rgb[~lo, 0], rgb[~lo, 1] = b, 1.0 - b
+    return rgb
+
+
+def _camera(lo, hi, azimuth=35.0, elevation=25.0):
+    az, el = math.radians(azimuth), math.radians(elevation)
+    d = np.array([math.cos(el) * math.sin(az), -math.cos(el) * math.cos(az), math.sin(el)])  # towards the camera
+    right = np.array([math.cos(az), math.sin(az), 0.0])
+    up = np.cross(d, right)
+    return right, up, d
+
+
+def list_frames(out: Path):
+    frames = sorted((out / "frames").glob("frame_*.npz"))
+    if not frames:
+        raise RenderError(f"{out}: no frames (expected {out}/frames/frame_00000.npz ...): is this a snowsim run folder?")
+    return frames
+
+
+def scene_range(cfg: dict, T0):
+    """Colour range from the scene: lowest and highest of the initial and air temperatures."""
+    heat = cfg.get("heat", {})
+    vals = [float(np.min(T0)), float(np.max(T0)), heat.get("air_temperature", float(np.min(T0)))]
+    vals += [p[1] for p in heat.get("air_temperature_curve", [])]
+    lo, hi = min(vals), max(vals)
+    return (lo, hi) if hi > lo else (lo - 1.0, hi + 1.0)
+
+
+def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, progress=True, video=True):
+    """Render the frames of the run in ``out``; returns the paths written (dict)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .progress import Progress
+
+    out = Path(out)
+    frames = list_frames(out)[::max(1, every)]
+    try:
+        cfg = tomllib.loads((out / "scene.resolved.toml").read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise RenderError(f"{out}/scene.resolved.toml: cannot read the run's scene ({e})") from None
+    lo = np.asarray(cfg["domain"]["min"], dtype=float)
+    hi = np.asarray(cfg["domain"]["max"], dtype=float)
+    f0 = np.load(frames[0])
+    T0 = f0["T"] if "T" in f0 else np.zeros(len(f0["x"]))
+    a, b = scene_range(cfg, T0)
+    t_min = a if t_min is None else t_min
+    t_max = b if t_max is None else t_max
+    right, up, toward = _camera(lo, hi)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    cu, cv = corners @ right, corners @ up
+    pad = 0.05 * max(np.ptp(cu), np.ptp(cv))
+    dest = out / "render"
+    dest.mkdir(exist_ok=True)
+    dpi = 100
+    spacing = cfg["snow"]["spacing"]
+    series = {"time": [], "T_snow": [], "T_object": [], "dQ_snow": [], "dQ_object": []}
+    pngs = []
+    bar = Progress(len(frames), enabled=progress, rate_unit="frames/s")
+    import time
+
+    t_start = time.perf_counter()
+    fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    for k, path in enumerate(frames):
+        f = np.load(path)
+        x, T = f["x"].astype(np.float64), (f["T"] if "T" in f else np.zeros(len(f["x"])))
+        obj = f["body"] >= 0
+        depth = x @ toward
+        order = np.argsort(depth)
+        fig.clf()
+        ax = fig.add_axes([0, 0, 0.86, 1])
+        ax.set_axis_off()
+        ax.set_xlim(cu.min() - pad, cu.max() + pad)
+        ax.set_ylim(cv.min() - pad, cv.max() + pad)
+        ax.set_aspect("equal")
+        ax.apply_aspect()
+        px_per_m = ax.transData.transform([[1.0, 0.0]])[0, 0] - ax.transData.transform([[0.0, 0.0]])[0, 0]
+        marker = (spacing * px_per_m * 72.0 / dpi) ** 2  # points^2 of a disc one spacing wide
+        _draw_box(ax, lo, hi, right, up)
+        rgb = temperature_colours(T, t_min, t_max)
+        o = order
+        ax.scatter((x[o] @ right), (x[o] @ up), s=np.where(obj[o], 1.3, 1.0) * marker, c=rgb[o],
+                   edgecolors=np.where(obj[o, None], [[0.1, 0.1, 0.1, 1.0]], [[0, 0, 0, 0]]),
+                   linewidths=np.where(obj[o], 0.6, 0.0))
+        ax.text(0.02, 0.97, f"t = {float(f['time']):.3f} s", transform=ax.transAxes, va="top", fontsize=11)
+        cax = fig.add_axes([0.89, 0.15, 0.03, 0.7])
+        grad = np.linspace(t_min, t_max, 256)
+        cax.imshow(temperature_colours(grad, t_min, t_max).reshape(256, 1, 3)[::-1], aspect="auto",
+                   extent=[0, 1, t_min, t_max])
+        cax.set_xticks([])
+        cax.set_ylabel("temperature [°C]")
+        png = dest / f"frame_{k:05d}.png"
+        fig.savefig(png, dpi=dpi)
+        pngs.append(png)
+        V = 1.0  # equal particle volumes: heat per unit volumetric heat capacity, per particle volume
+        series["time"].append(float(f["time"]))
+        series["T_snow"].append(float(T[~obj].mean()) if (~obj).any() else math.nan)
+        series["T_object"].append(float(T[obj].mean()) if obj.any() else math.nan)
+        series["dQ_snow"].append(float(V * (T[~obj] - T0[~obj]).sum()))
+        series["dQ_object"].append(float(V * (T[obj] - T0[obj]).sum()))
+        el = time.perf_counter() - t_start
+        bar.update(k + 1, float(f["time"]), (k + 1) / max(el, 1e-9), el)
+    bar.close()
+    plt.close(fig)
+    written = {"frames": [str(p) for p in pngs], "plot": str(_temperature_plot(series, dest))}
+    np.savez(dest / "temperature_series.npz", **{k: np.asarray(v) for k, v in series.items()})
+    if video:
+        written["video"] = str(_video(pngs, dest / "movie.mp4", cfg["simulation"]["fps"] / max(1, every)))
+    return written
+
+
+def _draw_box(ax, lo, hi, right, up):
+    for a in range(3):
+        for i in (0, 1):
+            for j in (0, 1):
+                p = np.array([lo, hi], dtype=float)
+                b, c = (a + 1) % 3, (a + 2) % 3
+                s = np.zeros(3)
+                e = np.zeros(3)
+                s[a], e[a] = lo[a], hi[a]
+                s[b] = e[b] = p[i, b]
+                s[c] = e[c] = p[j, c]
+                ax.plot([s @ right, e @ right], [s @ up, e @ up], color="0.75", lw=0.8, zorder=0)
+
+
+def _temperature_plot(series, dest: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    t = series["time"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    a1.plot(t, series["T_snow"], color="tab:blue", label="snow (mean)")
+    if not all(math.isnan(v) for v in series["T_object"]):
+        a1.plot(t, series["T_object"], color="tab:red", label="object (mean)")
+    a1.set_ylabel("temperature [°C]")
+    a1.legend()
+    a1.grid(alpha=0.3)
+    a2.plot(t, series["dQ_snow"], color="tab:blue", label="gained by snow")
+    a2.plot(t, series["dQ_object"], color="tab:red", label="gained by object")
+    a2.set_ylabel("heat exchanged\n[sum of T - T0 over particles, K]")
+    a2.set_xlabel("time [s]")
+    a2.legend()
+    a2.grid(alpha=0.3)
+    fig.tight_layout()
+    path = dest / "temperature.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _video(pngs, path: Path, fps: float) -> Path:
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise RenderError("the MP4 needs imageio and imageio-ffmpeg: pip install -e '.[render]'") from None
+    with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:
+        for p in pngs:
+            w.append_data(imageio.imread(p))
+    return path
