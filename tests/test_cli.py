@@ -48,8 +48,8 @@ def test_run_builtin_scene_end_to_end(tmp_path, name):
 
 def test_frames_keep_particle_identity(make_scene, tmp_path):
     """Row k of every frame is particle k although the solver reorders particles each step."""
-    sim = snowsim.Simulation(make_scene({"regions": [{"shape": "box", "min": [0.05, 0.05, 0.0],
-                                                      "max": [0.1, 0.1, 0.05], "velocity": [0.2, 0, 0]}]}))
+    sim = snowsim.Simulation(make_scene({"sintering": {"enabled": False}, "regions": [
+        {"shape": "box", "min": [0.05, 0.05, 0.0], "max": [0.1, 0.1, 0.05], "velocity": [0.2, 0, 0]}]}))
     x0 = sim.state.by_id("x").copy()
     sim.run(out=tmp_path / "o", progress=False, duration=0.02, fps=100)
     f1 = np.load(tmp_path / "o" / "frames" / "frame_00001.npz")

@@ -105,7 +105,7 @@ def test_box_dropped_on_snow_comes_to_rest(make_scene):
     })
     sim = snowsim.Simulation(sc)
     b = sim.state.bodies
-    sim.advance(0.6)
+    sim.advance(0.4)
     snow_top = np.percentile(sim.state.x[sim.state.body < 0, 2], 95)
     bottom = sim.state.x[sim.state.body == 0, 2].min()
     assert abs(b.V[0]).max() < 0.05

@@ -22,6 +22,7 @@ def settled_column(make_scene, pressure_force="symmetric"):
     sc = make_scene({
         "simulation": {"duration": 0.6},
         "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
+        "sintering": {"enabled": False},  # cohesion would add to the pressure: test pressure alone
         "snow": {"stiffness": 400.0, "pressure_force": pressure_force,
                  "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": 100.0}},
         "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.25]}],

@@ -15,6 +15,7 @@ import snowsim
 def run_block(make_scene, tau0, model="papanastasiou", mu=5.0, n=0.6, t=0.5):
     sc = make_scene({
         "domain": {"min": [0, 0, 0], "max": [0.3, 0.3, 0.2]},
+        "sintering": {"enabled": False},  # test the yield stress alone
         "snow": {"viscosity": {"model": model, "yield_stress": tau0, "consistency": mu, "flow_index": n}},
         "regions": [{"shape": "box", "min": [0.1, 0.1, 0.0], "max": [0.2, 0.2, 0.1]}],
     })

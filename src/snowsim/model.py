@@ -141,6 +141,10 @@ class Model:
     exposure_lone: float = 1.0
     k_cond_max: float = 0.0
     has_bodies: bool = False
+    sintering_enabled: bool = False
+    sintering_cold: float = -20.0
+    sintering_warm: float = 0.0
+    sintering_reach: float = 0.0
 
 
 @dataclass
@@ -154,7 +158,8 @@ class State:
     int32; id: fixed particle index, (n,) int64; T: temperature [°C], (n,);
     dTdt: its rate [K/s], (n,); exposure: fraction open to the air, (n,);
     k_cond: conduction coefficient [m^2/s], (n,); friction: contact friction,
-    (n,); r_local: body-frame offset of object particles [m], (n, 3);
+    (n,); q_sint: sintering coefficient [N/m^4], (n,); theta: sintering
+    activity, (n,); r_local: body-frame offset of object particles [m], (n, 3);
     bodies: the rigid bodies' state; time: [s]; steps: count.
     """
 
@@ -173,11 +178,13 @@ class State:
     exposure: np.ndarray
     k_cond: np.ndarray
     friction: np.ndarray
+    q_sint: np.ndarray
+    theta: np.ndarray
     r_local: np.ndarray
     bodies: object = None
     time: float = 0.0
     steps: int = 0
-    permuted: tuple = field(default=("x", "v", "m", "material", "body", "id", "T", "k_cond", "friction", "r_local"))
+    permuted: tuple = field(default=("x", "v", "m", "material", "body", "id", "T", "k_cond", "friction", "q_sint", "r_local"))
 
     @property
     def n(self) -> int:
@@ -201,7 +208,7 @@ def build(scene: Scene) -> tuple[Model, State]:
     mass = lattice_mass(snow["density"], s, h)
 
     rng = np.random.default_rng(sim["seed"])
-    xs, vs, temps, kc, fr, rl, bod = [], [], [], [], [], [], []
+    xs, vs, temps, kc, fr, rl, bod, qs = [], [], [], [], [], [], [], []
     for r in c["regions"]:
         pts = region_points(r, s)
         if r["jitter"] > 0:
@@ -211,6 +218,7 @@ def build(scene: Scene) -> tuple[Model, State]:
         temps.append(np.full(len(pts), r["temperature"]))
         kc.append(np.full(len(pts), snow["conductivity"]))
         fr.append(np.zeros(len(pts)))
+        qs.append(np.full(len(pts), snow["sintering"]))
         rl.append(np.zeros_like(pts))
         bod.append(np.full(len(pts), -1))
     names, X0, q0, V0, W0, masses, inertias, scripts, scripted = [], [], [], [], [], [], [], [], []
@@ -228,6 +236,7 @@ def build(scene: Scene) -> tuple[Model, State]:
         temps.append(np.full(len(pts), b["temperature"]))
         kc.append(np.full(len(pts), b["conductivity"]))
         fr.append(np.full(len(pts), b["friction"]))
+        qs.append(np.full(len(pts), b["sintering"]))
         rl.append(local)
         bod.append(np.full(len(pts), b_index))
         names.append(b["name"])
@@ -237,7 +246,8 @@ def build(scene: Scene) -> tuple[Model, State]:
         W0.append(w)
         masses.append(M)
         inertias.append(inertia)
-        scripts.append([(ph["start"], np.asarray(ph["velocity"]), np.asarray(ph["angular_velocity"])) for ph in b["script"]])
+        scripts.append([(ph["start"], np.asarray(ph["velocity"]), np.asarray(ph["angular_velocity"]), ph["ramp"])
+                        for ph in b["script"]])
         scripted.append(b["motion"] == "scripted")
     bodies = RigidBodies(names, X0, q0, V0, W0, masses, inertias, scripts, scripted)
     x = np.ascontiguousarray(np.concatenate(xs), dtype=dtype)
@@ -299,6 +309,10 @@ def build(scene: Scene) -> tuple[Model, State]:
         exposure_lone=1.0 - mass * kern.poly6_coef(h) * h**6 / snow["density"],
         k_cond_max=float(max(np.concatenate(kc).max(initial=0.0), 0.0)),
         has_bodies=bodies.n > 0,
+        sintering_enabled=c["sintering"]["enabled"],
+        sintering_cold=c["sintering"]["cold_limit"],
+        sintering_warm=c["sintering"]["warm_limit"],
+        sintering_reach=(1.0 + c["sintering"]["reach"]) * s,
     )
     state = State(
         x=x,
@@ -316,6 +330,8 @@ def build(scene: Scene) -> tuple[Model, State]:
         exposure=np.zeros(n, dtype=dtype),
         k_cond=np.concatenate(kc).astype(dtype),
         friction=np.concatenate(fr).astype(dtype),
+        q_sint=np.concatenate(qs).astype(dtype),
+        theta=np.zeros(n, dtype=dtype),
         r_local=np.ascontiguousarray(np.concatenate(rl), dtype=dtype),
         bodies=bodies,
     )

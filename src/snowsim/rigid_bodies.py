@@ -82,7 +82,7 @@ class RigidBodies:
     """State and parameters of all bodies (arrays over bodies, float64).
 
     X, V, L: (nb, 3); q: (nb, 4); M: (nb,) [kg]; I_body: (nb, 3, 3) [kg m^2];
-    scripts: per body a list of (start [s], velocity (3,), angular velocity (3,));
+    scripts: per body a list of (start [s], velocity (3,), angular velocity (3,), ramp [s]);
     starts_scripted: per body, True when scripted from t = 0.
     """
 
@@ -98,6 +98,8 @@ class RigidBodies:
         self.scripts = scripts
         self.starts_scripted = starts_scripted
         self.L = np.zeros((self.n, 3))
+        self._entered = [None] * self.n
+        self._entry = [None] * self.n
         self.force = np.zeros((self.n, 3))
         self.torque = np.zeros((self.n, 3))
         R = self.rotations()
@@ -112,12 +114,25 @@ class RigidBodies:
         return np.array([R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b] for b in range(self.n)]).reshape(-1, 3)
 
     def phase(self, b: int, t: float):
-        """The script phase in force for body b at time t, or None (dynamic)."""
+        """Index of the script phase in force for body b at time t, or None (dynamic)."""
         active = None
-        for ph in self.scripts[b]:
+        for k, ph in enumerate(self.scripts[b]):
             if ph[0] <= t + 1e-12:
-                active = ph
+                active = k
         return active
+
+    def _scripted_velocity(self, b: int, k: int, t: float, w_now):
+        """(V, omega) of phase k at time t, blended over its ramp from the velocities the body
+        had when the phase began."""
+        start, v, w, ramp = self.scripts[b][k]
+        if self._entered[b] != k:
+            self._entered[b] = k
+            self._entry[b] = (self.V[b].copy(), np.asarray(w_now, dtype=np.float64).copy())
+        if ramp <= 0.0:
+            return np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64)
+        a = min(1.0, max(0.0, (t - start) / ramp))
+        v0, w0 = self._entry[b]
+        return (1 - a) * v0 + a * np.asarray(v), (1 - a) * w0 + a * np.asarray(w)
 
     def accumulate(self, x, body, f):
         """Net force and torque about X of the particle forces f [N], (n, 3), per body."""
@@ -139,14 +154,14 @@ class RigidBodies:
         g = np.asarray(gravity, dtype=np.float64)
         R = self.rotations()
         for b in range(self.n):
-            ph = self.phase(b, t)
-            if ph is None:
+            k = self.phase(b, t + dt)
+            w_now = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]
+            if k is None:
                 self.V[b] += dt * (self.force[b] / self.M[b] + g)
                 self.L[b] += dt * self.torque[b]
                 w = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]
             else:
-                self.V[b] = ph[1]
-                w = np.asarray(ph[2], dtype=np.float64)
+                self.V[b], w = self._scripted_velocity(b, k, t + dt, w_now)
                 self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ w
             self.X[b] += dt * self.V[b]
             q = self.q[b] + 0.5 * dt * quat_mul(np.array([0.0, *w]), self.q[b])

@@ -281,6 +281,10 @@ def _cross_checks(cfg: dict, file: str):
         if total > MAX_PARTICLES:
             raise SceneError(file, "regions", f"more than {MAX_PARTICLES} particles requested; raise snow.spacing")
         r.setdefault("temperature", snow["temperature"])
+    sint = cfg["sintering"]
+    if not sint["warm_limit"] > sint["cold_limit"]:
+        raise SceneError(file, "sintering.warm_limit", f"must be greater than sintering.cold_limit "
+                         f"({sint['cold_limit']!r}), got {sint['warm_limit']!r}")
     heat = cfg["heat"]
     if heat["kernel_ratio"] > snow["smoothing_ratio"]:
         raise SceneError(file, "heat.kernel_ratio", f"must be <= snow.smoothing_ratio ({snow['smoothing_ratio']!r}): "

@@ -189,6 +189,8 @@ SNOW = Section(
         "negative_pressure": Field("choice", "clamp", "'clamp' sets p = max(p, 0) (no tension, default); 'allow' keeps p < 0.", choices=("clamp", "allow")),
         # thermal conductivity coefficient k of eq. (9), acts as a diffusivity [m^2/s]
         "conductivity": _nonneg("Conduction coefficient k of eq. (9) (acts as a diffusivity).", 2e-4, "m^2/s", hi=1e3),
+        # sintering coefficient q of eq. (8) [N/m^4]
+        "sintering": _nonneg("Sintering coefficient q of eq. (8).", 5e7, "N/m^4", hi=1e15),
         # default temperature of snow regions [°C]
         "temperature": Field("float", -5.0, "Default initial temperature of snow regions.", "°C", lo=-273.15, hi=1e4),
         "viscosity": VISCOSITY,
@@ -211,6 +213,20 @@ HEAT = Section(
     },
 )
 
+SINTERING = Section(
+    "Sintering, eq. (8): temperature-dependent attraction of snow to snow and to bodies.",
+    {
+        # switch the sintering force on or off
+        "enabled": Field("bool", True, "Apply the sintering force (eq. 8)."),
+        # at or below this temperature snow does not sinter (activity 0) [°C]
+        "cold_limit": Field("float", -20.0, "Temperature at or below which the sintering activity is 0.", "°C", lo=-273.15, hi=100.0),
+        # from this temperature on the activity is 1 [°C]
+        "warm_limit": Field("float", 0.0, "Temperature from which the sintering activity is 1.", "°C", lo=-273.15, hi=100.0),
+        # break distance beyond contact, as a fraction of the spacing: b_ij = max(0, min(r - s, (1 + reach) s - r))
+        "reach": Field("float", 0.5, "Break distance beyond contact as a fraction of the spacing: b_ij = max(0, min(r_ij - s, (1 + reach) s - r_ij)).", "", lo=0.0, hi=1.0, lo_open=True),
+    },
+)
+
 SCRIPT_PHASE = Section(
     "A phase of prescribed motion: from `start` on (until the next phase) the body moves with these velocities.",
     {
@@ -220,6 +236,8 @@ SCRIPT_PHASE = Section(
         "velocity": Field("vec3", [0.0, 0.0, 0.0], "Velocity of the centre of mass.", "m/s", lo=-1e4, hi=1e4),
         # angular velocity [rad/s]
         "angular_velocity": Field("vec3", [0.0, 0.0, 0.0], "Angular velocity (world frame).", "rad/s", lo=-1e4, hi=1e4),
+        # time over which the velocities blend linearly from those the body had at `start` [s]; 0 = at once
+        "ramp": _nonneg("Time over which the velocities blend linearly from the body's velocities at `start` to these (0: at once).", 0.0, "s", hi=1e6),
     },
 )
 
@@ -252,6 +270,8 @@ BODY = Section(
         "conductivity": _nonneg("Conduction coefficient k of eq. (9).", 1e-3, "m^2/s", hi=1e3),
         # Coulomb friction mu_f of the snow contact, eq. (7)
         "friction": _nonneg("Coulomb friction coefficient mu_f of the snow-body contact.", 0.5, "", hi=10.0),
+        # sintering coefficient q of eq. (8) for snow on this body [N/m^4]
+        "sintering": _nonneg("Sintering coefficient q of eq. (8) of the body's surface.", 5e7, "N/m^4", hi=1e15),
         "script": TableArray("Phases of prescribed motion ([[bodies.script]]), in increasing start time.", SCRIPT_PHASE),
     },
 )
@@ -285,6 +305,7 @@ SCENE = Section(
         "domain": DOMAIN,
         "snow": SNOW,
         "heat": HEAT,
+        "sintering": SINTERING,
         "regions": TableArray("Regions filled with snow ([[regions]] tables).", REGION, min_items=1),
         "bodies": TableArray("Rigid bodies ([[bodies]] tables).", BODY),
     },

@@ -5,7 +5,7 @@ Step (paper §2.6, symplectic Euler):
 1. sort particles into neighbour-grid cell order, build the neighbour list;
 2. density by summation (snow and object particles alike), pressure;
 3. heat rates, eq. (9)-(10); shear rate -> effective viscosity (yield model);
-4. acceleration = pressure + gravity + walls + snow-object coupling (7)
+4. acceleration = pressure + gravity + walls + sintering (8) + snow-object coupling (7)
    (+ viscosity if explicit); the reactions on object particles are summed
    into a force and torque per body;
 5. adaptive time step from the CFL, force, contact, heat and (explicit)
@@ -36,6 +36,7 @@ from .physics.viscosity_herschel_bulkley import (
     viscous_stress,
 )
 from .physics.coupling_bell2005 import coupling_forces
+from .physics.sintering_takahashi import sintering_acceleration, sintering_activity
 from .physics.heat_conduction_convection import air_temperature, heat_rate, integrate_temperature
 from .physics.walls_bell2005 import project_into_box, wall_contact_acceleration, wall_density
 from .scene import Scene, load_scene
@@ -93,7 +94,6 @@ class Simulation:
         self._flags = np.zeros(n, dtype=np.int8)
         self._grad_w = np.zeros((self.grid.nbr.shape[0], 3), dtype=dt)
         self._force_obj = np.zeros((n, 3), dtype=dt)
-        self._zero3 = np.zeros((n, 3), dtype=dt)
         self._f_body = np.zeros((n, 3), dtype=dt)
         self._implicit = ImplicitViscosity(n, dt, md.cg_tolerance, md.cg_max_iterations) if md.implicit_viscosity else None
         self.stats = StepStats()
@@ -125,6 +125,10 @@ class Simulation:
         pressure_gravity_acceleration(st.rho, st.p, nbr_start, nbr, grad_w, md.pressure_scale, md.gravity, st.acc)
         wall_contact_acceleration(st.x, st.v, st.m, md.lo, md.hi, md.walled, md.radius, md.wall_k_r,
                                   md.wall_zeta, md.wall_friction, md.wall_zeta_t, st.acc)
+        if md.sintering_enabled:
+            sintering_activity(st.T, md.sintering_cold, md.sintering_warm, st.theta)
+            sintering_acceleration(st.x, st.m, st.rho, st.theta, st.q_sint, st.body, nbr_start, nbr, md.h * md.h,
+                                   md.poly6_coef, md.spacing, md.sintering_reach, st.acc)
         if md.has_bodies:
             coupling_forces(st.x, st.v, st.m, st.body, st.friction, nbr_start, nbr, md.radius, md.wall_k_r,
                             md.wall_zeta, md.wall_zeta_t, st.acc, self._force_obj)
@@ -132,22 +136,17 @@ class Simulation:
             t_air = air_temperature(md.air_temperature_curve, md.air_temperature, st.time)
             heat_rate(st.x, st.m, st.rho, st.T, st.k_cond, nbr_start, nbr, md.heat_radius, md.heat_lap_coef,
                       md.rho0, md.exposure_flat, md.exposure_lone, md.convection_rate, t_air, st.exposure, st.dTdt)
-        self._a_visc[:] = 0.0
         if md.viscosity_enabled:
-            velocity_gradient(st.v, nbr_start, nbr, grad_w, self._gradv)
+            velocity_gradient(st.v, st.body, nbr_start, nbr, grad_w, self._gradv)
             md.eta_kernel(self._gradv, md.mu, md.flow_index, md.yield_stress, md.regularisation, md.eta_max, st.eta)
             if md.has_bodies:
-                integ.zero_on_objects(st.eta, st.body)  # bodies carry no viscous stress of their own
-            if self._implicit is None or md.has_bodies:
-                # explicit viscous force; with implicit viscosity only the bodies' reaction is used
-                viscous_stress(self._gradv, st.eta, self._tau)
-                stress_divergence_acceleration(st.rho, self._tau, nbr_start, nbr, grad_w, self._a_visc)
+                integ.zero_on_objects(st.eta, st.body)  # bodies carry no viscous stress
             if self._implicit is None:
+                viscous_stress(self._gradv, st.eta, self._tau)
+                stress_divergence_acceleration(st.rho, self._tau, st.body, nbr_start, nbr, grad_w, self._a_visc)
                 integ.add_into(st.acc, self._a_visc)
         if md.has_bodies:
-            a_visc_bodies = self._a_visc if self._implicit is not None else self._zero3
-            integ.object_particle_forces(st.m, st.acc, a_visc_bodies, md.gravity, st.body, self._force_obj,
-                                         self._f_body)
+            integ.object_particle_forces(st.m, st.acc, md.gravity, st.body, self._force_obj, self._f_body)
             st.bodies.accumulate(st.x, st.body, self._f_body)
         return nbr_start, nbr, grad_w
 
@@ -194,7 +193,7 @@ class Simulation:
             integ.kick(st.v, st.acc, dt, self._v_star)
             st.v[:] = self._v_star  # initial guess
             it = self._implicit.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_w, dt, self._v_star, st.v,
-                                      st.body, restore=not md.has_bodies)
+                                      st.body)
             self.stats.cg_iterations += it
             self.stats.cg_iterations_max = max(self.stats.cg_iterations_max, it)
             self.stats.cg_unconverged += 0 if self._implicit.last_converged else 1

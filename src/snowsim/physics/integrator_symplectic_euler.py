@@ -70,12 +70,12 @@ def zero_on_objects(a, body):
 
 
 @njit(parallel=True, cache=True)
-def object_particle_forces(m, acc, a_visc, gravity, body, force_obj, out):
-    """out[i] = m_i (acc_i - g + a_visc_i) + force_obj_i for object particles, 0 for snow [N]."""
+def object_particle_forces(m, acc, gravity, body, force_obj, out):
+    """out[i] = m_i (acc_i - g) + force_obj_i for object particles, 0 for snow [N]."""
     for i in prange(m.shape[0]):
         if body[i] < 0:
             for c in range(3):
                 out[i, c] = 0.0
         else:
             for c in range(3):
-                out[i, c] = m[i] * (acc[i, c] - gravity[c] + a_visc[i, c]) + force_obj[i, c]
+                out[i, c] = m[i] * (acc[i, c] - gravity[c]) + force_obj[i, c]

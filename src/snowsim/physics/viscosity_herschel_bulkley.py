@@ -47,13 +47,17 @@ GAMMA_FLOOR = 1e-12
 
 
 @njit(parallel=True, cache=True)
-def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
+def velocity_gradient(v, body, nbr_start, nbr, grad_w, gradv):
     """gradv[i] = (grad v)_i = sum_j (v_j - v_i) (x) V_j grad W_ij, row-major 3x3 as 9 [1/s], eq. (6).
 
     grad_w: V_j grad W_ij per neighbour pair (``sph_kernels_mueller2003.pair_gradients``).
+    Snow-object pairs are left out: viscosity acts within the snow only, so a
+    body is a free-slip boundary for it (tangential grip is the Bell friction,
+    adhesion is sintering; a viscous no-slip would glue any snow to any body).
     """
     for i in prange(v.shape[0]):
         ux, uy, uz = v[i, 0], v[i, 1], v[i, 2]
+        snow_i = body[i] < 0
         g00 = 0.0
         g01 = 0.0
         g02 = 0.0
@@ -65,6 +69,8 @@ def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
         g22 = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
+            if (body[j] < 0) != snow_i:
+                continue
             gx = grad_w[k, 0]
             gy = grad_w[k, 1]
             gz = grad_w[k, 2]
@@ -155,15 +161,19 @@ def viscous_stress(gradv, eta, tau):
 
 
 @njit(parallel=True, cache=True)
-def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
-    """out[i] = f_i / rho_i with f_i = sum_j (tau_i + tau_j) . V_j grad W_ij [m/s^2]."""
+def stress_divergence_acceleration(rho, tau, body, nbr_start, nbr, grad_w, out):
+    """out[i] = f_i / rho_i with f_i = sum_j (tau_i + tau_j) . V_j grad W_ij [m/s^2]
+    (snow-object pairs left out, as in ``velocity_gradient``)."""
     for i in prange(rho.shape[0]):
         txx, tyy, tzz, txy, txz, tyz = tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5]
+        snow_i = body[i] < 0
         fx = 0.0
         fy = 0.0
         fz = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
+            if (body[j] < 0) != snow_i:
+                continue
             gx = grad_w[k, 0]
             gy = grad_w[k, 1]
             gz = grad_w[k, 2]
@@ -192,7 +202,7 @@ def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, diag):
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             g2 = grad_w[k, 0] * grad_w[k, 0] + grad_w[k, 1] * grad_w[k, 1] + grad_w[k, 2] * grad_w[k, 2]
-            acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]  # = (eta_i + eta_j) V_j |grad W|^2
+            acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]  # = (eta_i + eta_j) V_j |grad W|^2 (0 across snow-object: eta_obj = 0 ... )
         vi = m[i] / rho[i]
         diag[i] = m[i] / dt + vi * vi * acc * (2.0 / 3.0)
 
@@ -264,8 +274,8 @@ def cg_direction(beta, z, p):
 
 
 @njit(cache=True)
-def restore_momentum(m, v_star, u):
-    """Shift u uniformly so that sum m u = sum m v*.
+def restore_momentum(m, v_star, u, body):
+    """Shift the snow's u uniformly so that sum m u = sum m v* over snow particles.
 
     The exact backward-Euler solution conserves momentum (the pair forces are
     antisymmetric, so the rows of A sum to m u / dt); a truncated CG iterate
@@ -275,13 +285,15 @@ def restore_momentum(m, v_star, u):
     mt = 0.0
     d = np.zeros(3)
     for i in range(m.shape[0]):
-        mt += m[i]
-        for c in range(3):
-            d[c] += m[i] * (v_star[i, c] - u[i, c])
+        if body[i] < 0:
+            mt += m[i]
+            for c in range(3):
+                d[c] += m[i] * (v_star[i, c] - u[i, c])
     if mt > 0.0:
         for i in range(m.shape[0]):
-            for c in range(3):
-                u[i, c] += d[c] / mt
+            if body[i] < 0:
+                for c in range(3):
+                    u[i, c] += d[c] / mt
 
 
 class ImplicitViscosity:
@@ -303,31 +315,31 @@ class ImplicitViscosity:
         self.last_iterations = 0
         self.last_converged = True
 
-    def _apply(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, out):
-        velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
+    def _apply(self, m, rho, eta, body, nbr_start, nbr, grad_w, inv_dt, u, out):
+        velocity_gradient(u, body, nbr_start, nbr, grad_w, self.gradv)
         viscous_stress(self.gradv, eta, self.tau)
-        stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
+        stress_divergence_acceleration(rho, self.tau, body, nbr_start, nbr, grad_w, self.a_visc)
         operator_finish(m, u, self.a_visc, inv_dt, out)
 
-    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body, restore=True):
+    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
         u on entry is the initial guess (v_star is a good one); rows with
-        body >= 0 keep their value of u (prescribed velocities).  restore: shift
-        the result so sum m u = sum m v* (only valid without bodies, whose
-        viscous reaction changes the snow's momentum).  Returns the iteration
-        count; ``last_converged`` says whether the tolerance was met.
+        body >= 0 keep their value of u (object particles; viscosity does not
+        couple them to the snow).  The result is shifted so that the snow's
+        momentum equals that of v*.  Returns the iteration count;
+        ``last_converged`` says whether the tolerance was met.
         """
         inv_dt = 1.0 / dt
         jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, self.diag)
-        self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
+        self._apply(m, rho, eta, body, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
         rz, bb = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
         # stop when the preconditioned residual has dropped by ``tol`` (relative to the
         # initial residual, i.e. the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
         it = 0
         while rz > target and it < self.max_iter:
-            self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
+            self._apply(m, rho, eta, body, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
             pap = dot3(self.p, self.ap)
             if not pap > 0.0:
                 break
@@ -336,8 +348,7 @@ class ImplicitViscosity:
             cg_direction(rz_new / rz, self.z, self.p)
             rz = rz_new
             it += 1
-        if restore:
-            restore_momentum(m, v_star, u)
+        restore_momentum(m, v_star, u, body)
         self.last_iterations = it
         self.last_converged = bool(rz <= target)
         return it
