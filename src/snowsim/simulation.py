@@ -31,6 +31,7 @@ from .physics.sph_kernels_mueller2003 import pair_gradients
 from .physics.pressure_mueller2003 import density_summation, equation_of_state, pressure_gravity_acceleration
 from .physics.viscosity_herschel_bulkley import (
     ImplicitViscosity,
+    viscous_pair_gradients,
     stress_divergence_acceleration,
     velocity_gradient,
     viscous_stress,
@@ -94,6 +95,7 @@ class Simulation:
         self._flags = np.zeros(n, dtype=np.int8)
         self._grad_w = np.zeros((self.grid.nbr.shape[0], 3), dtype=dt)
         self._force_obj = np.zeros((n, 3), dtype=dt)
+        self._grad_w_visc = np.zeros((0, 3), dtype=dt)
         self._f_body = np.zeros((n, 3), dtype=dt)
         self._implicit = ImplicitViscosity(n, dt, md.cg_tolerance, md.cg_max_iterations) if md.implicit_viscosity else None
         self.stats = StepStats()
@@ -136,19 +138,25 @@ class Simulation:
             t_air = air_temperature(md.air_temperature_curve, md.air_temperature, st.time)
             heat_rate(st.x, st.m, st.rho, st.T, st.k_cond, nbr_start, nbr, md.heat_radius, md.heat_lap_coef,
                       md.rho0, md.exposure_flat, md.exposure_lone, md.convection_rate, t_air, st.exposure, st.dTdt)
+        grad_v = grad_w
+        if md.viscosity_enabled and md.has_bodies:
+            if self._grad_w_visc.shape[0] < grad_w.shape[0]:
+                self._grad_w_visc = np.zeros_like(grad_w)
+            viscous_pair_gradients(st.body, nbr_start, nbr, grad_w, self._grad_w_visc)
+            grad_v = self._grad_w_visc
         if md.viscosity_enabled:
-            velocity_gradient(st.v, st.body, nbr_start, nbr, grad_w, self._gradv)
+            velocity_gradient(st.v, nbr_start, nbr, grad_v, self._gradv)
             md.eta_kernel(self._gradv, md.mu, md.flow_index, md.yield_stress, md.regularisation, md.eta_max, st.eta)
             if md.has_bodies:
                 integ.zero_on_objects(st.eta, st.body)  # bodies carry no viscous stress
             if self._implicit is None:
                 viscous_stress(self._gradv, st.eta, self._tau)
-                stress_divergence_acceleration(st.rho, self._tau, st.body, nbr_start, nbr, grad_w, self._a_visc)
+                stress_divergence_acceleration(st.rho, self._tau, nbr_start, nbr, grad_v, self._a_visc)
                 integ.add_into(st.acc, self._a_visc)
         if md.has_bodies:
             integ.object_particle_forces(st.m, st.acc, md.gravity, st.body, self._force_obj, self._f_body)
             st.bodies.accumulate(st.x, st.body, self._f_body)
-        return nbr_start, nbr, grad_w
+        return nbr_start, nbr, grad_v
 
     def _time_step(self, t_limit: float) -> float:
         """Largest stable dt (and which limit set it), clipped to reach t_limit."""
@@ -187,12 +195,12 @@ class Simulation:
         """Advance one adaptive time step (not past ``t_limit``); returns dt [s]."""
         md, st = self.model, self.state
         self._reorder()
-        nbr_start, nbr, grad_w = self._forces()
+        nbr_start, nbr, grad_v = self._forces()
         dt, limiter = self._time_step(t_limit)
         if self._implicit is not None and md.viscosity_enabled:
             integ.kick(st.v, st.acc, dt, self._v_star)
             st.v[:] = self._v_star  # initial guess
-            it = self._implicit.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_w, dt, self._v_star, st.v,
+            it = self._implicit.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_v, dt, self._v_star, st.v,
                                       st.body)
             self.stats.cg_iterations += it
             self.stats.cg_iterations_max = max(self.stats.cg_iterations_max, it)

@@ -47,17 +47,17 @@ GAMMA_FLOOR = 1e-12
 
 
 @njit(parallel=True, cache=True)
-def velocity_gradient(v, body, nbr_start, nbr, grad_w, gradv):
+def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
     """gradv[i] = (grad v)_i = sum_j (v_j - v_i) (x) V_j grad W_ij, row-major 3x3 as 9 [1/s], eq. (6).
 
-    grad_w: V_j grad W_ij per neighbour pair (``sph_kernels_mueller2003.pair_gradients``).
-    Snow-object pairs are left out: viscosity acts within the snow only, so a
-    body is a free-slip boundary for it (tangential grip is the Bell friction,
-    adhesion is sintering; a viscous no-slip would glue any snow to any body).
+    grad_w: V_j grad W_ij per neighbour pair (``sph_kernels_mueller2003.pair_gradients``),
+    with snow-object pairs zeroed (``viscous_pair_gradients``) when there are
+    bodies: viscosity acts within the snow only, so a body is a free-slip
+    boundary for it (tangential grip is the Bell friction, adhesion is
+    sintering; a viscous no-slip would glue any snow to any body).
     """
     for i in prange(v.shape[0]):
         ux, uy, uz = v[i, 0], v[i, 1], v[i, 2]
-        snow_i = body[i] < 0
         g00 = 0.0
         g01 = 0.0
         g02 = 0.0
@@ -69,8 +69,6 @@ def velocity_gradient(v, body, nbr_start, nbr, grad_w, gradv):
         g22 = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if (body[j] < 0) != snow_i:
-                continue
             gx = grad_w[k, 0]
             gy = grad_w[k, 1]
             gz = grad_w[k, 2]
@@ -95,6 +93,17 @@ def velocity_gradient(v, body, nbr_start, nbr, grad_w, gradv):
         gradv[i, 6] = g20
         gradv[i, 7] = g21
         gradv[i, 8] = g22
+
+
+@njit(parallel=True, cache=True)
+def viscous_pair_gradients(body, nbr_start, nbr, grad_w, out):
+    """out[k] = grad_w[k] for snow-snow and object-object pairs, 0 for snow-object pairs."""
+    for i in prange(body.shape[0]):
+        snow_i = body[i] < 0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            keep = (body[nbr[k]] < 0) == snow_i
+            for c in range(3):
+                out[k, c] = grad_w[k, c] if keep else 0.0
 
 
 @njit(inline="always", cache=True)
@@ -161,19 +170,16 @@ def viscous_stress(gradv, eta, tau):
 
 
 @njit(parallel=True, cache=True)
-def stress_divergence_acceleration(rho, tau, body, nbr_start, nbr, grad_w, out):
+def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
     """out[i] = f_i / rho_i with f_i = sum_j (tau_i + tau_j) . V_j grad W_ij [m/s^2]
-    (snow-object pairs left out, as in ``velocity_gradient``)."""
+    (grad_w as in ``velocity_gradient``)."""
     for i in prange(rho.shape[0]):
         txx, tyy, tzz, txy, txz, tyz = tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5]
-        snow_i = body[i] < 0
         fx = 0.0
         fy = 0.0
         fz = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if (body[j] < 0) != snow_i:
-                continue
             gx = grad_w[k, 0]
             gy = grad_w[k, 1]
             gz = grad_w[k, 2]
@@ -315,10 +321,10 @@ class ImplicitViscosity:
         self.last_iterations = 0
         self.last_converged = True
 
-    def _apply(self, m, rho, eta, body, nbr_start, nbr, grad_w, inv_dt, u, out):
-        velocity_gradient(u, body, nbr_start, nbr, grad_w, self.gradv)
+    def _apply(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, out):
+        velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
         viscous_stress(self.gradv, eta, self.tau)
-        stress_divergence_acceleration(rho, self.tau, body, nbr_start, nbr, grad_w, self.a_visc)
+        stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
         operator_finish(m, u, self.a_visc, inv_dt, out)
 
     def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body):
@@ -332,14 +338,14 @@ class ImplicitViscosity:
         """
         inv_dt = 1.0 / dt
         jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, self.diag)
-        self._apply(m, rho, eta, body, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
+        self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
         rz, bb = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
         # stop when the preconditioned residual has dropped by ``tol`` (relative to the
         # initial residual, i.e. the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
         it = 0
         while rz > target and it < self.max_iter:
-            self._apply(m, rho, eta, body, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
+            self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
             pap = dot3(self.p, self.ap)
             if not pap > 0.0:
                 break
