@@ -113,7 +113,9 @@ class Simulation:
             self._scratch[name] = src
 
     def _forces(self):
-        """Density, pressure, viscosity and wall forces at the current state."""
+        """Density, pressure, walls, sintering, coupling, heat rates and viscosity at the current
+        state (particles must be in cell order, see ``_reorder``).  Returns the neighbour list and
+        the pair gradients the viscosity uses (snow-object pairs masked when there are bodies)."""
         md, st = self.model, self.state
         nbr_start, nbr = self.grid.build(st.x)
         density_summation(st.x, st.m, nbr_start, nbr, md.h * md.h, md.poly6_coef, st.rho)
@@ -158,7 +160,7 @@ class Simulation:
             st.bodies.accumulate(st.x, st.body, self._f_body)
         return nbr_start, nbr, grad_v
 
-    def _time_step(self, t_limit: float) -> float:
+    def _time_step(self, t_limit: float) -> tuple[float, str]:
         """Largest stable dt (and which limit set it), clipped to reach t_limit."""
         md, st = self.model, self.state
         vmax, amax = integ.max_speed_and_acceleration(st.v, st.acc)

@@ -208,7 +208,7 @@ def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, diag):
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             g2 = grad_w[k, 0] * grad_w[k, 0] + grad_w[k, 1] * grad_w[k, 1] + grad_w[k, 2] * grad_w[k, 2]
-            acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]  # = (eta_i + eta_j) V_j |grad W|^2 (0 across snow-object: eta_obj = 0 ... )
+            acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]  # = (eta_i + eta_j) V_j |grad W|^2 (0 for masked snow-object pairs)
         vi = m[i] / rho[i]
         diag[i] = m[i] / dt + vi * vi * acc * (2.0 / 3.0)
 
