@@ -48,7 +48,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true", help="replace the frames of an earlier run in --out")
     r.add_argument("--quiet", action="store_true", help="no progress display")
 
-    rd = sub.add_parser("render", help="PNG frames, an MP4 and a temperature plot of a run folder")
+    rd = sub.add_parser("render", help="PNG frames, an MP4, a temperature plot and an adhesion-metrics plot of a run folder")
     rd.add_argument("out", help="a run folder written by `snowsim run`")
     rd.add_argument("--tmin", type=float, help="temperature at the blue end [°C] (default: from the scene)")
     rd.add_argument("--tmax", type=float, help="temperature at the red end [°C] (default: from the scene)")
@@ -120,6 +120,12 @@ def _cmd_run(args) -> int:
     if not args.quiet:
         print(f"snowsim: done: {summary['frames']} frames, {summary['steps']} steps, "
               f"{summary['wall_time_s']:.1f} s wall ({summary['steps_per_s']:.0f} steps/s)", file=sys.stderr)
+        final = summary.get("adhesion", {}).get("final")
+        if final and sim.state.bodies.n:
+            carried = ", ".join(f"{n} {1e3 * final[f'attached_mass[{n}]']:.1f} g" for n in sim.state.bodies.names)
+            print(f"snowsim: snow attached: {carried}; scattered {1e3 * final['scattered_mass']:.1f} g; "
+                  f"footprint {100 * final['footprint_depth']:.1f} cm deep, "
+                  f"{1e6 * final['footprint_volume']:.0f} cm³", file=sys.stderr)
     return EXIT_OK
 
 
@@ -140,6 +146,7 @@ def _cmd_render(args) -> int:
         return _error(f"rendering needs matplotlib, imageio and imageio-ffmpeg ({e}): pip install -e '.[render]'",
                       EXIT_INPUT)
     print(f"{len(written['frames'])} frames in {Path(args.out) / 'render'}; plot: {written['plot']}"
+          + (f"; metrics: {written['metrics_plot']}" if "metrics_plot" in written else "")
           + (f"; video: {written['video']}" if "video" in written else ""))
     return EXIT_OK
 

@@ -6,6 +6,7 @@ that stops (blow-up, Ctrl-C, crash) leaves only complete files behind.
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
@@ -67,9 +68,23 @@ class RunWriter:
         np.savez(tmp, **arrays)
         os.replace(tmp, path)
 
+    def write_metrics(self, columns: list[str], row: dict):
+        """Append one row to ``DIR/metrics.csv`` (header written with the first row)."""
+        path = self.dir / "metrics.csv"
+        first = row["frame"] == 0 or not path.exists()
+        with open(path, "w" if first else "a", encoding="utf-8", newline="") as f:
+            w = csv.writer(f)
+            if first:
+                w.writerow(columns)
+            w.writerow([_csv(row[c]) for c in columns])
+
     def write_summary(self, summary: dict):
         summary = dict(summary, snowsim_version=__version__)
         _atomic_write_bytes(self.dir / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
+
+
+def _csv(v) -> str:
+    return str(v) if isinstance(v, int) else f"{v:.9g}"
 
 
 def _stats(a: np.ndarray) -> dict:

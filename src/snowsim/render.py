@@ -1,4 +1,4 @@
-"""``snowsim render OUT``: PNG frames, an MP4 and a temperature plot of a run.
+"""``snowsim render OUT``: PNG frames, an MP4, a temperature plot and the adhesion-metrics plot of a run.
 
 Particles are drawn from a fixed camera (orthographic, looking down at the
 domain from the front-right), far ones first, coloured by temperature with the
@@ -138,6 +138,8 @@ def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, prog
     bar.close()
     plt.close(fig)
     written = {"frames": [str(p) for p in pngs], "plot": str(_temperature_plot(series, dest))}
+    if (out / "metrics.csv").is_file():
+        written["metrics_plot"] = str(metrics_plot(out / "metrics.csv", dest / "metrics.png"))
     np.savez(dest / "temperature_series.npz", **{k: np.asarray(v) for k, v in series.items()})
     if video:
         written["video"] = str(_video(pngs, dest / "movie.mp4", cfg["simulation"]["fps"] / max(1, every)))
@@ -177,6 +179,54 @@ def _temperature_plot(series, dest: Path) -> Path:
     a2.grid(alpha=0.3)
     fig.tight_layout()
     path = dest / "temperature.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def read_metrics(path: Path) -> dict:
+    """Columns of a run's ``metrics.csv`` as float arrays (name -> array)."""
+    import csv
+
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    if len(rows) < 2:
+        raise RenderError(f"{path}: holds no metrics rows")
+    head, body = rows[0], rows[1:]
+    return {name: np.array([float(r[k]) for r in body]) for k, name in enumerate(head)}
+
+
+def metrics_plot(csv_path: Path, path: Path) -> Path:
+    """Plot of the adhesion metrics over time: attached / scattered mass, footprint, snow temperatures."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    m = read_metrics(Path(csv_path))
+    t = m["time"]
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    for name in m:
+        if name.startswith("attached_mass["):
+            a1.plot(t, 1e3 * m[name], label=f"attached to {name[len('attached_mass['):-1]}")
+    a1.plot(t, 1e3 * m["scattered_mass"], color="tab:orange", label="scattered (airborne)")
+    a1.set_ylabel("snow mass [g]")
+    a1.legend()
+    a1.grid(alpha=0.3)
+    a2.plot(t, 100 * m["footprint_depth"], color="tab:green", label="depth")
+    a2.set_ylabel("footprint depth [cm]")
+    a2b = a2.twinx()
+    a2b.plot(t, 1e6 * m["footprint_volume"], color="tab:purple", ls="--", label="volume")
+    a2b.set_ylabel("footprint volume [cm³]")
+    a2.legend(handles=a2.get_lines() + a2b.get_lines(), loc="lower right")
+    a2.grid(alpha=0.3)
+    a3.fill_between(t, m["T_snow_min"], m["T_snow_max"], color="tab:blue", alpha=0.2, label="min .. max")
+    a3.plot(t, m["T_snow_mean"], color="tab:blue", label="mean")
+    a3.set_ylabel("snow temperature [°C]")
+    a3.set_xlabel("time [s]")
+    a3.legend()
+    a3.grid(alpha=0.3)
+    fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

@@ -121,7 +121,8 @@ def parse_scene(text: str, label: str = "<string>", overrides: dict | None = Non
         raise SceneError(label, "", f"not valid TOML: {e}") from None
     if overrides:
         raw = _merge(raw, overrides)
-    return Scene(validate(raw, label), origin or label)
+    base = Path(origin).parent if origin and not origin.startswith("builtin:") else None
+    return Scene(validate(raw, label, base), origin or label)
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -138,11 +139,54 @@ def _merge(base: dict, over: dict) -> dict:
 # Validation
 # --------------------------------------------------------------------------
 
-def validate(raw: Any, file: str) -> dict:
-    """Check ``raw`` against :data:`schema.SCENE`; return it with defaults filled in."""
+def validate(raw: Any, file: str, base: Path | None = None) -> dict:
+    """Check ``raw`` against :data:`schema.SCENE`; return it with defaults filled in.
+
+    base: folder that relative file paths in the scene (meshes, height maps)
+    are resolved against (the scene file's folder); None: the working directory.
+    The resolved scene holds them as absolute paths.
+    """
     cfg = _section(raw, schema.SCENE, "", file)
+    _resolve_files(cfg, file, base)
     _cross_checks(cfg, file)
     return cfg
+
+
+def _resolve_files(cfg: dict, file: str, base: Path | None):
+    """Resolve mesh and height-map paths and check that the files can be used."""
+    from .meshes import MeshError, load_mesh, resolve_mesh_path
+    from .terrain import HeightMapError, load_height_map
+
+    for i, r in enumerate(cfg["regions"]):
+        name = f"regions[{i}]"
+        if r["shape"] != "heightfield":
+            for key in ("height_map",):
+                if r[key]:
+                    raise SceneError(file, f"{name}.{key}", f"only used with shape = 'heightfield' (shape is {r['shape']!r})")
+            continue
+        if r["height_map"]:
+            path = resolve_mesh_path(r["height_map"], base)
+            try:
+                load_height_map(path)
+            except HeightMapError as e:
+                raise SceneError(file, f"{name}.height_map", str(e)) from None
+            r["height_map"] = str(path)
+    for i, b in enumerate(cfg["bodies"]):
+        name = f"bodies[{i}]"
+        if b["shape"] != "mesh":
+            if b["mesh"]:
+                raise SceneError(file, f"{name}.mesh", f"only used with shape = 'mesh' (shape is {b['shape']!r})")
+            continue
+        if not b["mesh"]:
+            raise SceneError(file, f"{name}.mesh", "required with shape = 'mesh': the path of an .obj, .stl, .ply, "
+                             ".glb, .gltf or .off file (or 'snowsim:shoe.obj')")
+        path = resolve_mesh_path(b["mesh"], base)
+        try:
+            load_mesh(path)
+        except MeshError as e:
+            raise SceneError(file, f"{name}.mesh", str(e)) from None
+        if not b["mesh"].startswith("snowsim:"):
+            b["mesh"] = str(path)
 
 
 def _section(raw: Any, sec: Section, path: str, file: str) -> dict:
@@ -291,7 +335,11 @@ def _cross_checks(cfg: dict, file: str):
                          f"the heat kernel uses the SPH neighbour list; got {heat['kernel_ratio']!r}")
     for i, b in enumerate(cfg["bodies"]):
         name = f"bodies[{i}]"
-        if len(body_points(b, snow["spacing"])) == 0:
+        try:
+            count = len(body_points(b, snow["spacing"]))
+        except ValueError as e:  # MeshError: a bounding box far too large for the spacing
+            raise SceneError(file, f"{name}.mesh", str(e)) from None
+        if count == 0:
             raise SceneError(file, name, f"holds no particle at spacing {snow['spacing']:g} m (make it larger)")
         if any(not lo[a] <= b["position"][a] <= hi[a] for a in range(3)):
             raise SceneError(file, f"{name}.position", f"must lie inside the domain {lo}..{hi}, got {b['position']}")
@@ -305,8 +353,18 @@ def _cross_checks(cfg: dict, file: str):
 
 
 def region_points(region: dict, spacing: float):
-    """Lattice points of a box region: centres of the cells of size ``spacing``
-    that fit inside the box (a box of side L holds floor(L/s + 1e-6) points a side)."""
+    """Lattice points of a region: centres of the cells of size ``spacing``
+    that fit inside the box (a box of side L holds floor(L/s + 1e-6) points a side);
+    for a height field only those at or below its surface."""
+    pts = _box_points(region, spacing)
+    if region["shape"] == "heightfield" and pts.shape[1] == 3:
+        from .terrain import below_surface
+
+        pts = pts[below_surface(region, pts)]
+    return pts
+
+
+def _box_points(region: dict, spacing: float):
     import numpy as np
 
     lo = np.asarray(region["min"], dtype=np.float64)
@@ -324,16 +382,22 @@ def region_points(region: dict, spacing: float):
 
 
 def body_points(body: dict, spacing: float):
-    """Lattice points (body frame, centred on 0) of a primitive body at the snow spacing.
+    """Lattice points (body frame, centred on 0) of a body at the snow spacing.
 
     box: the ``floor(size/s + 1e-6)`` cell centres per axis; sphere: the lattice
-    points (offset by s/2 when that fits better) within ``radius`` of the centre.
+    points (offset by s/2 when that fits better) within ``radius`` of the centre;
+    mesh: the voxelised mesh (:func:`snowsim.meshes.voxelise`), centred on its
+    scaled bounding box (``body["mesh"]`` already resolved by validation).
     """
     import numpy as np
 
     if body["shape"] == "box":
         size = np.asarray(body["size"], dtype=np.float64)
-        return region_points({"min": list(-size / 2), "max": list(size / 2)}, spacing)
+        return _box_points({"min": list(-size / 2), "max": list(size / 2)}, spacing)
+    if body["shape"] == "mesh":
+        from .meshes import mesh_points, resolve_mesh_path
+
+        return mesh_points(resolve_mesh_path(body["mesh"], None), spacing, body["scale"], body["fill"])
     r = body["radius"]
     k = int(np.ceil(r / spacing)) + 1
     best = np.zeros((0, 3))

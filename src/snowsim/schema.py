@@ -227,6 +227,14 @@ SINTERING = Section(
     },
 )
 
+METRICS = Section(
+    "Adhesion metrics measured on every frame (docs/output-format.md#adhesion-metrics).",
+    {
+        # particles within the sintering break distance bond when their velocities differ by less than this [m/s]
+        "velocity_tolerance": _pos("Particles in contact move together (are bonded) when their velocities differ by less than this.", 0.1, "m/s", hi=1e4),
+    },
+)
+
 SCRIPT_PHASE = Section(
     "A phase of prescribed motion: from `start` on (until the next phase) the body moves with these velocities.",
     {
@@ -246,14 +254,20 @@ BODY = Section(
     {
         # free-text name
         "name": Field("str", "body", "Name of the body (used in outputs)."),
-        # primitive shape
-        "shape": Field("choice", REQUIRED, "Shape of the body.", choices=("box", "sphere")),
+        # primitive shape, or a triangle mesh file voxelised at the snow spacing
+        "shape": Field("choice", REQUIRED, "Shape of the body: a primitive, or 'mesh' (a closed triangle mesh file voxelised at the snow spacing).", choices=("box", "sphere", "mesh")),
+        # mesh file (shape = 'mesh'): OBJ, STL, PLY, GLB/GLTF, OFF; relative to the scene file; 'snowsim:NAME' = shipped with snowsim
+        "mesh": Field("str", "", "Mesh file (shape = 'mesh'): .obj, .stl, .ply, .glb, .gltf or .off, closed (watertight); a relative path is relative to the scene file; 'snowsim:shoe.obj' is the shoe shipped with snowsim."),
+        # factors applied to the mesh's vertex coordinates (e.g. 0.001 for a file in millimetres)
+        "scale": Field("vec3", [1.0, 1.0, 1.0], "Scale factors applied to the mesh's coordinates before voxelising (0.001 for a file in mm).", "", lo=0.0, hi=1e6, lo_open=True),
+        # 'solid': every lattice point inside the mesh; 'shell': only the one-particle surface layer
+        "fill": Field("choice", "solid", "Voxelisation of a mesh: 'solid' (every lattice point inside) or 'shell' (the one-particle-thick surface layer).", choices=("solid", "shell")),
         # box: full edge lengths [m]
         "size": Field("vec3", [0.1, 0.1, 0.1], "Box edge lengths (shape = 'box').", "m", lo=0.0, hi=1e4),
         # sphere: radius [m]
         "radius": _pos("Sphere radius (shape = 'sphere').", 0.05, "m", hi=1e4),
-        # centre of the body's lattice at t = 0 [m]
-        "position": Field("vec3", REQUIRED, "Centre of the body at t = 0.", "m", lo=-1e4, hi=1e4),
+        # centre of the body's lattice at t = 0 [m] (a mesh: the centre of its scaled bounding box)
+        "position": Field("vec3", REQUIRED, "Centre of the body at t = 0 (a mesh: the centre of its scaled bounding box).", "m", lo=-1e4, hi=1e4),
         # rotation at t = 0, XYZ Euler angles [degrees]
         "rotation": Field("vec3", [0.0, 0.0, 0.0], "Rotation at t = 0 as XYZ Euler angles.", "deg", lo=-1e4, hi=1e4),
         # initial velocity [m/s]
@@ -280,11 +294,20 @@ REGION = Section(
     "A region filled with snow particles on a cubic lattice at the snow spacing.",
     {
         # shape of the region
-        "shape": Field("choice", REQUIRED, "Shape of the region.", choices=("box",)),
+        # 'box': the whole box; 'heightfield': the part of the box below a surface z_s(x, y)
+        "shape": Field("choice", REQUIRED, "Shape of the region: 'box', or 'heightfield' (the part of the box below a surface z_s(x, y)).", choices=("box", "heightfield")),
         # lower corner of a box [m]
         "min": Field("vec3", REQUIRED, "Lower corner of the box.", "m", lo=-1e4, hi=1e4),
-        # upper corner of a box [m]
-        "max": Field("vec3", REQUIRED, "Upper corner of the box.", "m", lo=-1e4, hi=1e4),
+        # upper corner of a box [m] (a height field's highest possible surface)
+        "max": Field("vec3", REQUIRED, "Upper corner of the box (for a height field, the highest surface).", "m", lo=-1e4, hi=1e4),
+        # height field from a file: .npy array f[ix, iy] or a grey image, fractions in [0, 1] of the box height
+        "height_map": Field("str", "", "Height field from a file (shape = 'heightfield'): a .npy array f[ix, iy] or a grey image (top row = max y), values in [0, 1] as fractions of the box height; relative to the scene file. Empty: seeded noise."),
+        # noise surface: z_s = max_z - roughness (max_z - min_z) n(x, y), n in [0, 1]
+        "roughness": Field("float", 0.3, "Depth of the noise surface as a fraction of the box height: z_s = max_z - roughness (max_z - min_z) n(x, y).", "", lo=0.0, hi=1.0),
+        # feature size of the noise surface [m]
+        "wavelength": _pos("Feature size of the noise surface (its coarsest octave).", 0.08, "m", hi=1e4),
+        # seed of the noise surface
+        "seed": Field("int", 0, "Seed of the noise surface.", lo=0, hi=2**32 - 1),
         # initial velocity of the particles [m/s]
         "velocity": Field("vec3", [0.0, 0.0, 0.0], "Initial velocity of the region's particles.", "m/s", lo=-1e4, hi=1e4),
         # random displacement of each particle, as a fraction of the spacing
@@ -306,6 +329,7 @@ SCENE = Section(
         "snow": SNOW,
         "heat": HEAT,
         "sintering": SINTERING,
+        "metrics": METRICS,
         "regions": TableArray("Regions filled with snow ([[regions]] tables).", REGION, min_items=1),
         "bodies": TableArray("Rigid bodies ([[bodies]] tables).", BODY),
     },

@@ -83,6 +83,7 @@ class Simulation:
         if not isinstance(scene, Scene):
             scene = load_scene(scene)
         self.scene = scene
+        self.metrics = None  # the AdhesionMetrics of the last run()
         self.model, self.state = _model.build(scene)
         md, st = self.model, self.state
         n, dt = st.n, md.dtype
@@ -241,6 +242,7 @@ class Simulation:
         Raises SimulationError if the run blows up; frames written so far and
         a summary with ``status = "failed"`` are kept.
         """
+        from .metrics import AdhesionMetrics
         from .output import RunWriter
         from .progress import Progress
 
@@ -248,20 +250,27 @@ class Simulation:
         fps = self.model.fps if fps is None else fps
         n_frames = int(math.floor(duration * fps + 1e-9))
         writer = RunWriter(out, self, overwrite=overwrite) if out else None
+        metrics = AdhesionMetrics(self.model, list(self.state.bodies.names),
+                                  self.scene.config["metrics"]["velocity_tolerance"])
+        self.metrics = metrics
         bar = Progress(n_frames, enabled=progress)
         t0 = _time.perf_counter()
         status, reason = "completed", ""
         frames_written = 0
         steps0 = self.stats.steps
         try:
+            row = metrics.measure(self.state, 0)
             if writer:
                 writer.write_frame(0, self.state)
+                writer.write_metrics(metrics.columns(), row)
                 frames_written = 1
             for k in range(1, n_frames + 1):
                 if k / fps > self.state.time:
                     self.advance(k / fps - self.state.time)
+                row = metrics.measure(self.state, k)
                 if writer:
                     writer.write_frame(k, self.state)
+                    writer.write_metrics(metrics.columns(), row)
                     frames_written += 1
                 elapsed = _time.perf_counter() - t0
                 bar.update(k, self.state.time, (self.stats.steps - steps0) / max(elapsed, 1e-9), elapsed)
@@ -278,6 +287,7 @@ class Simulation:
             bar.close()
             wall = _time.perf_counter() - t0
             summary = self.summary(wall, status, reason, frames_written, self.stats.steps - steps0)
+            summary["adhesion"] = metrics.summary()
             if writer:
                 writer.write_summary(summary)
         return summary
