@@ -1,6 +1,8 @@
 """Steps per second and wall seconds per simulated second of a built-in scene, JIT warm.
 
-usage: python benchmarks/bench_scene.py heat-drop [--warm 0.3] [--window 0.05] [--reps 5]
+usage: python benchmarks/bench_scene.py heat-drop [--warm 0.3] [--window 0.05] [--reps 5] [--override JSON]
+
+--override merges scene keys, e.g. '{"snow": {"viscosity": {"warm_start": true}}}'.
 
 Runs the scene for --warm simulated seconds (JIT compile and the first
 impact), then times --reps consecutive windows of --window simulated seconds
@@ -22,8 +24,9 @@ def main():
     ap.add_argument("--warm", type=float, default=0.3)
     ap.add_argument("--window", type=float, default=0.05)
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--override", type=json.loads, default=None, help="scene keys to merge (JSON)")
     a = ap.parse_args()
-    sim = snowsim.Simulation(snowsim.load_scene(a.scene))
+    sim = snowsim.Simulation(snowsim.load_scene(a.scene, a.override))
     sim.advance(a.warm)
     rows = []
     for _ in range(a.reps):
@@ -35,7 +38,7 @@ def main():
         rows.append({"steps_per_s": steps / wall, "wall_s_per_sim_s": wall / a.window,
                      "dt_mean_s": a.window / steps, "cg_per_step": (sim.stats.cg_iterations - it0) / steps})
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
-    print(json.dumps({"scene": a.scene, "particles": sim.state.n, "median": med,
+    print(json.dumps({"scene": a.scene, "override": a.override, "particles": sim.state.n, "median": med,
                       "min_steps_per_s": min(r["steps_per_s"] for r in rows),
                       "max_steps_per_s": max(r["steps_per_s"] for r in rows)}, indent=2))
 

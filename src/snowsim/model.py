@@ -111,6 +111,7 @@ class Model:
     regularisation: float
     eta_max: float
     implicit_viscosity: bool
+    cg_warm_start: bool
     viscosity_enabled: bool
     cg_tolerance: float
     cg_max_iterations: int
@@ -160,7 +161,8 @@ class State:
     k_cond: conduction coefficient [m^2/s], (n,); friction: contact friction,
     (n,); q_sint: sintering coefficient [N/m^4], (n,); theta: sintering
     activity, (n,); r_local: body-frame offset of object particles [m], (n, 3);
-    bodies: the rigid bodies' state; time: [s]; steps: count.
+    a_visc: viscous acceleration of the last implicit solve [m/s^2], (n, 3),
+    its warm start; bodies: the rigid bodies' state; time: [s]; steps: count.
     """
 
     x: np.ndarray
@@ -181,10 +183,11 @@ class State:
     q_sint: np.ndarray
     theta: np.ndarray
     r_local: np.ndarray
+    a_visc: np.ndarray = None
     bodies: object = None
     time: float = 0.0
     steps: int = 0
-    permuted: tuple = field(default=("x", "v", "m", "material", "body", "id", "T", "k_cond", "friction", "q_sint", "r_local"))
+    permuted: tuple = field(default=("x", "v", "m", "material", "body", "id", "T", "k_cond", "friction", "q_sint", "r_local", "a_visc"))
 
     @property
     def n(self) -> int:
@@ -282,6 +285,7 @@ def build(scene: Scene) -> tuple[Model, State]:
         viscosity_enabled=(visc["consistency"] > 0 or visc["yield_stress"] > 0),
         cg_tolerance=visc["tolerance"],
         cg_max_iterations=visc["max_iterations"],
+        cg_warm_start=visc["warm_start"],
         lo=np.asarray(dom["min"], dtype=dtype),
         hi=np.asarray(dom["max"], dtype=dtype),
         walled=np.array([f in dom["walls"] for f in WALL_FACES], dtype=np.int8),
@@ -332,6 +336,7 @@ def build(scene: Scene) -> tuple[Model, State]:
         friction=np.concatenate(fr).astype(dtype),
         q_sint=np.concatenate(qs).astype(dtype),
         theta=np.zeros(n, dtype=dtype),
+        a_visc=np.zeros((n, 3), dtype=dtype),
         r_local=np.ascontiguousarray(np.concatenate(rl), dtype=dtype),
         bodies=bodies,
     )

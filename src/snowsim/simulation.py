@@ -202,9 +202,8 @@ class Simulation:
         dt, limiter = self._time_step(t_limit)
         if self._implicit is not None and md.viscosity_enabled:
             integ.kick(st.v, st.acc, dt, self._v_star)
-            st.v[:] = self._v_star  # initial guess
             it = self._implicit.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_v, dt, self._v_star, st.v,
-                                      st.body)
+                                      st.body, st.a_visc if md.cg_warm_start else None)
             self.stats.cg_iterations += it
             self.stats.cg_iterations_max = max(self.stats.cg_iterations_max, it)
             self.stats.cg_unconverged += 0 if self._implicit.last_converged else 1

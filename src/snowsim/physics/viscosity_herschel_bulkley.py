@@ -302,6 +302,24 @@ def restore_momentum(m, v_star, u, body):
                     u[i, c] += d[c] / mt
 
 
+@njit(parallel=True, cache=True)
+def warm_guess(v_star, a_prev, dt, body, u):
+    """u = v* + dt a_prev on snow rows (a_prev: the viscous acceleration of the last step), v* on objects."""
+    for i in prange(u.shape[0]):
+        c = dt if body[i] < 0 else 0.0
+        for k in range(3):
+            u[i, k] = v_star[i, k] + c * a_prev[i, k]
+
+
+@njit(parallel=True, cache=True)
+def viscous_change(v_star, u, inv_dt, body, a_out):
+    """a_out = (u - v*) / dt on snow rows, 0 on objects: the viscous acceleration this step applied."""
+    for i in prange(u.shape[0]):
+        c = inv_dt if body[i] < 0 else 0.0
+        for k in range(3):
+            a_out[i, k] = (u[i, k] - v_star[i, k]) * c
+
+
 class ImplicitViscosity:
     """Backward-Euler viscosity solve; buffers allocated once.
 
@@ -327,22 +345,37 @@ class ImplicitViscosity:
         stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
         operator_finish(m, u, self.a_visc, inv_dt, out)
 
-    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body):
+    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body, a_prev=None):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
-        u on entry is the initial guess (v_star is a good one); rows with
-        body >= 0 keep their value of u (object particles; viscosity does not
-        couple them to the snow).  The result is shifted so that the snow's
-        momentum equals that of v*.  Returns the iteration count;
+        Rows with body >= 0 keep u = v* (object particles; viscosity does not
+        couple them to the snow).  The tolerance is relative to the residual at
+        u = v* (the viscous force at v*).  a_prev, if given, is the viscous
+        acceleration of the previous step (same particle order): the solve then
+        starts from u = v* + dt a_prev when that residual is smaller (warm
+        start; in a slowly changing flow it is much smaller), and a_prev is
+        overwritten with this step's (u - v*)/dt.  The result is shifted so that
+        the snow's momentum equals that of v*.  Returns the iteration count;
         ``last_converged`` says whether the tolerance was met.
         """
         inv_dt = 1.0 / dt
         jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, self.diag)
+        u[:] = v_star
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
         rz, bb = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
-        # stop when the preconditioned residual has dropped by ``tol`` (relative to the
-        # initial residual, i.e. the viscous force at v*), or is at the rounding level of b
+        # stop when the preconditioned residual has dropped by ``tol`` relative to the
+        # residual at u = v* (the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
+        if a_prev is not None and rz > target:
+            warm_guess(v_star, a_prev, dt, body, u)
+            self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
+            rz_warm, _ = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
+            if rz_warm < rz:
+                rz = rz_warm
+            else:  # the old change is no help (e.g. right after an impact): start from v* again
+                u[:] = v_star
+                self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
+                rz, _ = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
         it = 0
         while rz > target and it < self.max_iter:
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
@@ -355,6 +388,8 @@ class ImplicitViscosity:
             rz = rz_new
             it += 1
         restore_momentum(m, v_star, u, body)
+        if a_prev is not None:
+            viscous_change(v_star, u, inv_dt, body, a_prev)
         self.last_iterations = it
         self.last_converged = bool(rz <= target)
         return it

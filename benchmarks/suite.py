@@ -1,0 +1,177 @@
+"""The benchmark suite: both paper scenes, snow blocks up to 1 M particles, start-up times, memory.
+
+usage: python benchmarks/suite.py [--out benchmarks/results.json] [--blocks 33 65 100] [--quick]
+
+Every measurement runs in a fresh process (``python benchmarks/suite.py --child ...``) so that
+peak memory and start-up are per case:
+
+* scenes ``heat-drop`` and ``stomp``: JIT warmed by the first ``--warm`` simulated seconds,
+  then the median over ``--reps`` windows of steps/s, particle-steps/s, wall s per simulated s;
+* snow blocks of n^3 particles (33^3 = 35,937; 65^3 = 274,625; 100^3 = 1,000,000), full
+  model (heat and sintering on): warm-up steps, then the median over ``--reps`` batches;
+* cold JIT: time from process start to the end of the first step of a small block with an
+  empty Numba cache (``NUMBA_CACHE_DIR`` set to a new folder);
+* warm start: the same with the cache filled (a second process);
+* peak memory per particle: the child's peak resident set size / particles.
+
+Results go to ``--out`` as JSON (one record per case, with the machine's CPU count) and are
+summarised on stdout; ``--plot FILE`` also draws particle-steps/s against particle count
+(matplotlib).  Speed is measured here, never in the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+T_START = time.perf_counter()
+
+
+def _child(args) -> dict:
+    import snowsim
+
+    if args.case == "scene":
+        sim = snowsim.Simulation(snowsim.load_scene(args.name))
+        sim.step()
+        first_step = time.perf_counter() - T_START
+        sim.advance(args.warm)
+        rows = []
+        for _ in range(args.reps):
+            s0 = sim.stats.steps
+            t = time.perf_counter()
+            sim.advance(args.window)
+            wall = time.perf_counter() - t
+            steps = sim.stats.steps - s0
+            rows.append((steps / wall, wall / args.window, args.window / steps))
+        n = sim.state.n
+        sps = statistics.median(r[0] for r in rows)
+        rec = {"steps_per_s": sps, "particle_steps_per_s": sps * n,
+               "wall_s_per_sim_s": statistics.median(r[1] for r in rows),
+               "dt_mean_s": statistics.median(r[2] for r in rows),
+               "steps_per_s_min": min(r[0] for r in rows), "steps_per_s_max": max(r[0] for r in rows)}
+    else:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from bench_block import block_scene
+
+        sim = snowsim.Simulation(block_scene(args.n))
+        sim.step()
+        first_step = time.perf_counter() - T_START
+        for _ in range(args.settle):
+            sim.step()
+        rows = []
+        for _ in range(args.reps):
+            t = time.perf_counter()
+            for _ in range(args.steps):
+                sim.step()
+            rows.append(args.steps / (time.perf_counter() - t))
+        n = sim.state.n
+        sps = statistics.median(rows)
+        rec = {"steps_per_s": sps, "particle_steps_per_s": sps * n, "steps_per_s_min": min(rows),
+               "steps_per_s_max": max(rows)}
+    rec.update(particles=n, first_step_s=first_step,
+               peak_rss_bytes_per_particle=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / n)
+    return rec
+
+
+def _spawn(argv: list[str], env=None, timeout=3600) -> dict:
+    p = subprocess.run([sys.executable, __file__, "--child", *argv], capture_output=True, text=True,
+                       env=env, timeout=timeout)
+    if p.returncode != 0:
+        raise RuntimeError(f"benchmark child {argv} failed:\n{p.stderr[-3000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results.json")
+    ap.add_argument("--blocks", type=int, nargs="*", default=[33, 65, 100], help="block sides n (n^3 particles)")
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run of the suite)")
+    ap.add_argument("--plot", type=Path, help="also write a PNG of particle-steps/s against particle count")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--case", choices=["scene", "block"], help=argparse.SUPPRESS)
+    ap.add_argument("--name", help=argparse.SUPPRESS)
+    ap.add_argument("--n", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--warm", type=float, default=0.3, help=argparse.SUPPRESS)
+    ap.add_argument("--window", type=float, default=0.05, help=argparse.SUPPRESS)
+    ap.add_argument("--steps", type=int, default=10, help=argparse.SUPPRESS)
+    ap.add_argument("--settle", type=int, default=5, help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.child:
+        print(json.dumps(_child(a)))
+        return
+
+    results = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                           "platform": platform.platform()}, "cases": []}
+
+    def record(name, rec):
+        rec = {"case": name, **rec}
+        results["cases"].append(rec)
+        print(f"{name:>22}: {rec.get('particles', 0):>9,} particles  "
+              + (f"{rec['steps_per_s']:8.1f} steps/s  {rec['particle_steps_per_s'] / 1e6:6.3f} M particle-steps/s"
+                 if "steps_per_s" in rec else f"{rec['first_step_s']:6.1f} s to the first step")
+              + (f"  {rec['wall_s_per_sim_s']:7.1f} wall s / sim s" if "wall_s_per_sim_s" in rec else ""),
+              flush=True)
+
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        small = ["--case", "block", "--n", "8", "--steps", "1", "--reps", "1", "--settle", "0"]
+        rec = _spawn(small, env=env)
+        record("cold JIT (512 block)", {"first_step_s": rec["first_step_s"], "particles": rec["particles"]})
+        rec = _spawn(small, env=env)
+        record("warm start (512 block)", {"first_step_s": rec["first_step_s"], "particles": rec["particles"]})
+    # the scenes and blocks below use the default cache (warm after their first run)
+    for scene, warm in (("heat-drop", 0.3), ("stomp", 0.6)):
+        window = 0.02 if a.quick else 0.05
+        record(scene, _spawn(["--case", "scene", "--name", scene, "--warm", str(0.05 if a.quick else warm),
+                              "--window", str(window), "--reps", str(a.reps)]))
+    for n in a.blocks:
+        steps = 2 if a.quick else max(3, int(2e6 / n**3))  # about 2 M particle-steps a batch
+        record(f"block {n}^3", _spawn(["--case", "block", "--n", str(n), "--steps", str(steps),
+                                       "--reps", str(a.reps), "--settle", "2"]))
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"results: {a.out}")
+    if a.plot:
+        plot(results, a.plot)
+        print(f"plot: {a.plot}")
+
+
+def plot(results: dict, path: Path):
+    """Particle-steps/s against particle count (log-log) for every timed case."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = [c for c in results["cases"] if "particle_steps_per_s" in c]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    blocks = [c for c in cases if c["case"].startswith("block")]
+    ax.plot([c["particles"] for c in blocks], [c["particle_steps_per_s"] for c in blocks], "o-", label="snow block")
+    for c in cases:
+        if not c["case"].startswith("block"):
+            ax.plot(c["particles"], c["particle_steps_per_s"], "s", label=c["case"])
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("particles")
+    ax.set_ylabel("particle-steps / s")
+    ax.set_title(f"snowsim, full model, {results['machine']['cpus']} CPU cores")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
