@@ -1,6 +1,7 @@
 """The benchmark suite: both paper scenes, snow blocks up to 1 M particles, start-up times, memory.
 
 usage: python benchmarks/suite.py [--out benchmarks/results.json] [--blocks 33 65 100] [--quick]
+                                 [--splish /tmp/splish-venv] [--plot docs/performance.png]
 
 Every measurement runs in a fresh process (``python benchmarks/suite.py --child ...``) so that
 peak memory and start-up are per case:
@@ -12,7 +13,11 @@ peak memory and start-up are per case:
 * cold JIT: time from process start to the end of the first step of a small block with an
   empty Numba cache (``NUMBA_CACHE_DIR`` set to a new folder);
 * warm start: the same with the cache filled (a second process);
-* peak memory per particle: the child's peak resident set size / particles.
+* peak memory per particle: the child's peak resident set size / particles;
+* with ``--splish VENV`` (made by ``../shared/peers/setup.sh``): SPlisHSPlasH 2.19 in the same run -
+  ``restbox`` and ``pushsphere`` with DFSPH against ``heat-drop`` and ``stomp`` (wall s per simulated
+  s), and a WCSPH dam break of about the first block's size against that block (particle-steps/s);
+  the ratios are reported.
 
 Results go to ``--out`` as JSON (one record per case, with the machine's CPU count) and are
 summarised on stdout; ``--plot FILE`` also draws particle-steps/s against particle count
@@ -97,6 +102,9 @@ def main():
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run of the suite)")
     ap.add_argument("--plot", type=Path, help="also write a PNG of particle-steps/s against particle count")
+    ap.add_argument("--splish", type=Path, help="SPlisHSPlasH venv (../shared/peers/setup.sh): compare in the same run")
+    ap.add_argument("--peers", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "peers",
+                    help="folder of splish_bench.py")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--case", choices=["scene", "block"], help=argparse.SUPPRESS)
     ap.add_argument("--name", help=argparse.SUPPRESS)
@@ -138,12 +146,63 @@ def main():
         steps = 2 if a.quick else max(3, int(2e6 / n**3))  # about 2 M particle-steps a batch
         record(f"block {n}^3", _spawn(["--case", "block", "--n", str(n), "--steps", str(steps),
                                        "--reps", str(a.reps), "--settle", "2"]))
+    if a.splish:
+        results["splish"] = splish_comparison(a, results, record)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"results: {a.out}")
     if a.plot:
         plot(results, a.plot)
         print(f"plot: {a.plot}")
+
+
+def _splish(a, argv: list[str]) -> dict:
+    """Run ../shared/peers/splish_bench.py and parse its MEDIAN line."""
+    import re
+
+    py = a.splish / "bin" / "python"
+    bench = a.peers / "splish_bench.py"
+    if not py.exists() or not bench.exists():
+        raise SystemExit(f"--splish: need {py} and {bench} (run ../shared/peers/setup.sh first)")
+    p = subprocess.run([str(py), str(bench), *argv], capture_output=True, text=True, timeout=3600)
+    line = next((ln for ln in p.stdout.splitlines() if ln.startswith("MEDIAN")), None)
+    if p.returncode != 0 or line is None:
+        raise RuntimeError(f"splish_bench {argv} failed:\n{p.stdout[-2000:]}\n{p.stderr[-2000:]}")
+    num = r"([0-9.eE+-]+)"
+    out = {"N": int(re.search(r" N=(\d+)", line).group(1)), "raw": line}
+    for key in ("wall_per_sim_s", "steps_per_wall_s", "particle_steps_per_s", "dt_mean"):
+        out[key] = float(re.search(key + "=" + num, line).group(1))
+    return out
+
+
+def splish_comparison(a, results: dict, record) -> list:
+    """SPlisHSPlasH cases beside the snowsim ones measured above; ratios snowsim / SPlisHSPlasH."""
+    by_case = {c["case"]: c for c in results["cases"]}
+    rows = []
+    for ours, scene, n in (("heat-drop", "restbox", "16 8 16"), ("stomp", "pushsphere", "16 16 16")):
+        peer = _splish(a, ["--scene", scene, "--n", *n.split(), "--method", "dfsph", "--stop", "1.0",
+                           "--reps", str(a.reps)])
+        mine = by_case[ours]
+        rows.append({"snowsim": ours, "splish": f"{scene} dfsph", "splish_particles": peer["N"],
+                     "splish_wall_s_per_sim_s": peer["wall_per_sim_s"], "splish_steps_per_s": peer["steps_per_wall_s"],
+                     "snowsim_wall_s_per_sim_s": mine["wall_s_per_sim_s"],
+                     "ratio_wall_s_per_sim_s": mine["wall_s_per_sim_s"] / peer["wall_per_sim_s"]})
+        print(f"{scene + ' dfsph':>22}: {peer['N']:>9,} particles  {peer['steps_per_wall_s']:8.1f} steps/s  "
+              f"{peer['wall_per_sim_s']:7.2f} wall s / sim s  -> snowsim {ours} is "
+              f"{rows[-1]['ratio_wall_s_per_sim_s']:.1f}x the wall time", flush=True)
+    if a.blocks:
+        n = a.blocks[0]
+        mine = by_case[f"block {n}^3"]
+        nx = max(2, round(n * 0.97))
+        peer = _splish(a, ["--scene", "dambreak", "--n", str(nx), str(n + 1), str(nx), "--method", "wcsph",
+                           "--stop", "0.05", "--reps", "1"])
+        rows.append({"snowsim": f"block {n}^3", "splish": "dambreak wcsph", "splish_particles": peer["N"],
+                     "splish_particle_steps_per_s": peer["particle_steps_per_s"],
+                     "snowsim_particle_steps_per_s": mine["particle_steps_per_s"],
+                     "ratio_particle_steps_per_s": mine["particle_steps_per_s"] / peer["particle_steps_per_s"]})
+        print(f"{'dambreak wcsph':>22}: {peer['N']:>9,} particles  {peer['particle_steps_per_s'] / 1e6:6.3f} M "
+              f"particle-steps/s -> snowsim block {n}^3 at {rows[-1]['ratio_particle_steps_per_s']:.2f}x", flush=True)
+    return rows
 
 
 def plot(results: dict, path: Path):
