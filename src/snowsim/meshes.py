@@ -51,8 +51,8 @@ def data_path(name: str) -> Path:
     return Path(str(resources.files("snowsim").joinpath("data", name)))
 
 
-def resolve_mesh_path(path: str, base: Path | None) -> Path:
-    """Absolute path of a mesh named in a scene.
+def resolve_data_path(path: str, base: Path | None) -> Path:
+    """Absolute path of a file named in a scene (a mesh, a height map).
 
     ``snowsim:NAME`` is a file shipped with the package (e.g. ``snowsim:shoe.obj``);
     a relative path is relative to the scene file's folder ``base`` (or the

@@ -154,18 +154,17 @@ def validate(raw: Any, file: str, base: Path | None = None) -> dict:
 
 def _resolve_files(cfg: dict, file: str, base: Path | None):
     """Resolve mesh and height-map paths and check that the files can be used."""
-    from .meshes import MeshError, load_mesh, resolve_mesh_path
+    from .meshes import MeshError, load_mesh, resolve_data_path
     from .terrain import HeightMapError, load_height_map
 
     for i, r in enumerate(cfg["regions"]):
         name = f"regions[{i}]"
         if r["shape"] != "heightfield":
-            for key in ("height_map",):
-                if r[key]:
-                    raise SceneError(file, f"{name}.{key}", f"only used with shape = 'heightfield' (shape is {r['shape']!r})")
+            if r["height_map"]:
+                raise SceneError(file, f"{name}.height_map", f"only used with shape = 'heightfield' (shape is {r['shape']!r})")
             continue
         if r["height_map"]:
-            path = resolve_mesh_path(r["height_map"], base)
+            path = resolve_data_path(r["height_map"], base)
             try:
                 load_height_map(path)
             except HeightMapError as e:
@@ -180,7 +179,7 @@ def _resolve_files(cfg: dict, file: str, base: Path | None):
         if not b["mesh"]:
             raise SceneError(file, f"{name}.mesh", "required with shape = 'mesh': the path of an .obj, .stl, .ply, "
                              ".glb, .gltf or .off file (or 'snowsim:shoe.obj')")
-        path = resolve_mesh_path(b["mesh"], base)
+        path = resolve_data_path(b["mesh"], base)
         try:
             load_mesh(path)
         except MeshError as e:
@@ -296,6 +295,8 @@ def _value(v: Any, f: Field, name: str, file: str):
 
 
 def _cross_checks(cfg: dict, file: str):
+    from .meshes import MeshError
+
     sim, dom, snow = cfg["simulation"], cfg["domain"], cfg["snow"]
     if sim["dt_min"] > sim["dt_max"]:
         raise SceneError(file, "simulation.dt_min", f"must be <= simulation.dt_max ({sim['dt_max']!r}), got {sim['dt_min']!r}")
@@ -337,7 +338,7 @@ def _cross_checks(cfg: dict, file: str):
         name = f"bodies[{i}]"
         try:
             count = len(body_points(b, snow["spacing"]))
-        except ValueError as e:  # MeshError: a bounding box far too large for the spacing
+        except MeshError as e:  # a bounding box far too large for the spacing
             raise SceneError(file, f"{name}.mesh", str(e)) from None
         if count == 0:
             raise SceneError(file, name, f"holds no particle at spacing {snow['spacing']:g} m (make it larger)")
@@ -395,9 +396,9 @@ def body_points(body: dict, spacing: float):
         size = np.asarray(body["size"], dtype=np.float64)
         return _box_points({"min": list(-size / 2), "max": list(size / 2)}, spacing)
     if body["shape"] == "mesh":
-        from .meshes import mesh_points, resolve_mesh_path
+        from .meshes import mesh_points, resolve_data_path
 
-        return mesh_points(resolve_mesh_path(body["mesh"], None), spacing, body["scale"], body["fill"])
+        return mesh_points(resolve_data_path(body["mesh"], None), spacing, body["scale"], body["fill"])
     r = body["radius"]
     k = int(np.ceil(r / spacing)) + 1
     best = np.zeros((0, 3))
