@@ -154,38 +154,42 @@ def validate(raw: Any, file: str, base: Path | None = None) -> dict:
 
 def _resolve_files(cfg: dict, file: str, base: Path | None):
     """Resolve mesh and height-map paths and check that the files can be used."""
-    from .meshes import MeshError, load_mesh, resolve_data_path
+    from .meshes import MeshError, load_mesh
     from .terrain import HeightMapError, load_height_map
 
     for i, r in enumerate(cfg["regions"]):
-        name = f"regions[{i}]"
-        if r["shape"] != "heightfield":
-            if r["height_map"]:
-                raise SceneError(file, f"{name}.height_map", f"only used with shape = 'heightfield' (shape is {r['shape']!r})")
-            continue
-        if r["height_map"]:
-            path = resolve_data_path(r["height_map"], base)
-            try:
-                load_height_map(path)
-            except HeightMapError as e:
-                raise SceneError(file, f"{name}.height_map", str(e)) from None
-            r["height_map"] = str(path)
+        _resolve_file(r, f"regions[{i}]", "height_map", "heightfield", load_height_map, HeightMapError,
+                      None, file, base)
     for i, b in enumerate(cfg["bodies"]):
-        name = f"bodies[{i}]"
-        if b["shape"] != "mesh":
-            if b["mesh"]:
-                raise SceneError(file, f"{name}.mesh", f"only used with shape = 'mesh' (shape is {b['shape']!r})")
-            continue
-        if not b["mesh"]:
-            raise SceneError(file, f"{name}.mesh", "required with shape = 'mesh': the path of an .obj, .stl, .ply, "
-                             ".glb, .gltf or .off file (or 'snowsim:shoe.obj')")
-        path = resolve_data_path(b["mesh"], base)
-        try:
-            load_mesh(path)
-        except MeshError as e:
-            raise SceneError(file, f"{name}.mesh", str(e)) from None
-        if not b["mesh"].startswith("snowsim:"):
-            b["mesh"] = str(path)
+        _resolve_file(b, f"bodies[{i}]", "mesh", "mesh", load_mesh, MeshError,
+                      "the path of an .obj, .stl, .ply, .glb, .gltf or .off file (or 'snowsim:shoe.obj')", file, base)
+
+
+def _resolve_file(item: dict, name: str, key: str, shape: str, load, error, required: str | None, file: str,
+                  base: Path | None):
+    """Check ``item[key]`` (a file used only with ``shape``), load it once, store its absolute path.
+
+    required: what to ask for when the key is empty although the shape needs it (None: optional).
+    ``snowsim:NAME`` paths (shipped data) are kept as they are, so the resolved scene stays portable.
+    """
+    from .meshes import PACKAGE_PREFIX, resolve_data_path
+
+    value = item[key]
+    if item["shape"] != shape:
+        if value:
+            raise SceneError(file, f"{name}.{key}", f"only used with shape = '{shape}' (shape is {item['shape']!r})")
+        return
+    if not value:
+        if required:
+            raise SceneError(file, f"{name}.{key}", f"required with shape = '{shape}': {required}")
+        return
+    path = resolve_data_path(value, base)
+    try:
+        load(path)
+    except error as e:
+        raise SceneError(file, f"{name}.{key}", str(e)) from None
+    if not value.startswith(PACKAGE_PREFIX):
+        item[key] = str(path)
 
 
 def _section(raw: Any, sec: Section, path: str, file: str) -> dict:

@@ -130,7 +130,9 @@ def surface_fraction(region: dict, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """f(x, y) in [0, 1] of a height-field region at the points (x, y) [m]."""
     lo, hi = region["min"], region["max"]
     if region.get("height_map"):
-        a = load_height_map(Path(region["height_map"]))
+        from .meshes import resolve_data_path
+
+        a = load_height_map(resolve_data_path(region["height_map"], None))  # absolute, or snowsim:NAME
         return sample_bilinear(a, (x - lo[0]) / (hi[0] - lo[0]), (y - lo[1]) / (hi[1] - lo[1]))
     return 1.0 - region["roughness"] * value_noise(x, y, region["wavelength"], region["seed"])
 
