@@ -3,39 +3,70 @@
 Reference: dp/dz = -rho_0 g (hydrostatics), so p = rho_0 g (depth) and, from
 p = k (rho - rho_0), the density rises by rho_0 g depth / k with depth.
 
-Tolerance of the slope: 12 %.  On the h = 2 s lattice the SPH gradient of a
-linear field is 5.3 % low (first moment sum_j V_j z_ji dW/dz = 0.947, see
-test_gradient_moment_on_lattice), so the column needs a 5.6 % steeper p(z);
-the rest is the sloshing left after 0.5 s, averaged over 5 samples.
+The SPH gradient of a linear field p = a z is a M, with M the first moment
+M_i = sum_j V_j (z_j - z_i) (grad W_ij)_z of the particle packing (1 in the
+continuum; 0.947 on the h = 2 s cubic lattice, test_gradient_moment_on_lattice;
+about 0.92 in the settled, slightly disordered packing).  So the discrete
+column stands at slope -rho_0 g / M: the tests check that within 5 % with M
+measured on the packing, and the slope itself against -rho_0 g within 12 %.
+
+The column is Newtonian (eta = 30 Pa s): its sloshing decays at about
+nu (pi / 2H)^2 = 3 /s, and the slow particle-scale rearrangement of the
+packing (eta / (rho_0 g s) = 0.8 s) has mostly run out by 1 s.  With an
+accurate viscous solve a stiffer column (eta = 100 Pa s) is still 13 % steep
+at 1.5 s (measured), so the settling time is what the viscosity buys here.
+Slopes are averaged over 25 samples in 1.0-1.5 s.
 """
 
 import numpy as np
 import pytest
 
 import snowsim
+from snowsim.physics.neighbours_grid import NeighbourGrid
+from snowsim.physics.sph_kernels_mueller2003 import pair_gradients
 
 G = 9.81
+ETA = 30.0  # Pa s, see the module doc
+
+
+def gradient_moment(st, md, sel):
+    """Mean over the selected particles of M_i = sum_j V_j (z_j - z_i) (grad W_ij)_z."""
+    x = st.x.astype(np.float64)
+    grid = NeighbourGrid(md.lo, md.hi, md.h, st.n, np.float64)
+    perm = grid.sort(x).copy()
+    xs, ms, rs = x[perm], st.m[perm].astype(np.float64), st.rho[perm].astype(np.float64)
+    nbr_start, nbr = grid.build(xs)
+    nbr = nbr[: nbr_start[-1]]
+    gw = np.zeros((nbr.shape[0], 3))
+    pair_gradients(xs, ms, rs, nbr_start, nbr, md.h, md.grad_coef, gw)
+    owner = np.repeat(np.arange(st.n), np.diff(nbr_start))
+    moment = np.bincount(owner, weights=(xs[nbr, 2] - xs[owner, 2]) * gw[:, 2], minlength=st.n)
+    inverse = np.empty_like(perm)
+    inverse[perm] = np.arange(st.n)
+    return float(moment[inverse][sel].mean())
 
 
 def settled_column(make_scene, pressure_force="symmetric"):
     # a Newtonian, frictionless column that fills the footprint of the box
     sc = make_scene({
-        "simulation": {"duration": 0.6},
+        "simulation": {"duration": 1.5},
         "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
         "sintering": {"enabled": False},  # cohesion would add to the pressure: test pressure alone
         "snow": {"stiffness": 400.0, "pressure_force": pressure_force,
-                 "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": 100.0}},
+                 "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": ETA}},
         "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.25]}],
     })
     sim = snowsim.Simulation(sc)
-    sim.advance(0.5)
-    slopes = []
-    for _ in range(5):
+    sim.advance(1.0)
+    slopes, moments = [], []
+    for _ in range(25):
         sim.advance(0.02)
         st = sim.state
         sel = interior(st, sim.model.h, np.percentile(st.x[:, 2], 99.5))
         slopes.append(np.polyfit(st.x[sel, 2], st.p[sel], 1)[0])
+        moments.append(gradient_moment(st, sim.model, sel))
     sim.mean_slope = float(np.mean(slopes))
+    sim.mean_moment = float(np.mean(moments))
     return sim
 
 
@@ -76,6 +107,12 @@ def test_pressure_is_hydrostatic(column):
     assert column.mean_slope == pytest.approx(-column.model.rho0 * G, rel=0.12)
 
 
+def test_pressure_balances_gravity_on_the_packing(column):
+    """The discrete balance: slope * M = -rho_0 g within 5 %, M measured on the settled packing."""
+    assert 0.85 < column.mean_moment < 1.0  # a packing of SPH particles, not a broken one
+    assert column.mean_slope * column.mean_moment == pytest.approx(-column.model.rho0 * G, rel=0.05)
+
+
 def test_gradient_moment_on_lattice():
     """The discrete first moment quoted above: sum_j V_j (z_j - z_i) (grad W_ij)_z on the
     h = 2 s cubic lattice is 0.947 (1 in the continuum, test_kernels), -> 1 as h/s grows."""
@@ -96,6 +133,7 @@ def test_gradient_moment_on_lattice():
 
 def test_mueller_printed_form_doubles_the_pressure(make_scene):
     """Müller's (p_i + p_j)/2 form estimates grad p / 2 in the bulk (docs/physics.md), so the
-    column stands at twice the hydrostatic pressure: slope -2 rho_0 g (within 15 %)."""
+    column stands at twice the hydrostatic pressure: slope -2 rho_0 g / M, within 8 % (measured
+    4 %: this form also carries p_i sum_j V_j grad W_ij, which vanishes only on a perfect lattice)."""
     sim = settled_column(make_scene, "mueller2003")
-    assert sim.mean_slope == pytest.approx(-2 * sim.model.rho0 * G, rel=0.15)
+    assert sim.mean_slope * sim.mean_moment == pytest.approx(-2 * sim.model.rho0 * G, rel=0.08)

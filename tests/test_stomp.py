@@ -31,7 +31,7 @@ def test_runs_end_to_end_without_nan(stomp_run):
     summary = json.loads((stomp_run / "summary.json").read_text())
     assert summary["status"] == "completed" and summary["simulated_time_s"] == pytest.approx(2.0)
     frames = sorted((stomp_run / "frames").glob("frame_*.npz"))
-    assert len(frames) == 61
+    assert len(frames) == 121  # 2 s at 60 fps
     for f in frames[::6] + frames[-1:]:
         d = np.load(f)
         for key in ("x", "v", "rho", "p", "T"):
@@ -66,7 +66,7 @@ def test_snow_sticks_to_the_sole_and_breaks_off(stomp_run):
     lifted = (t > LIFT_END) & (t < 1.15)
     assert att[lifted].min() >= 10  # at least ten particles stay on the sole while it is held up
     assert att[t < 0.4].max() == 0  # while the shoe stands in the snow it carries nothing
-    assert scat[t > 1.15].max() >= 5  # pieces break off and fly
+    assert scat[t > 1.15].max() >= 5  # pieces break off and fly (airborne 1.16-1.20 s: frames at 60 fps catch it)
     assert att[-1] < att[lifted].max()  # the knock removed some of the stuck snow
 
 
@@ -89,11 +89,11 @@ def test_warm_shoe_warms_the_snow(stomp_run):
 
 
 def test_render_frames_and_metrics_plot(stomp_run, capsys):
-    assert main(["render", str(stomp_run), "--every", "20", "--no-video", "--quiet"]) == 0
+    assert main(["render", str(stomp_run), "--every", "40", "--no-video", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "metrics.png" in out
     assert (stomp_run / "render" / "metrics.png").stat().st_size > 10_000
     assert len(list((stomp_run / "render").glob("frame_*.png"))) == 4
     summary = json.loads((stomp_run / "summary.json").read_text())
     adh = summary["adhesion"]
-    assert adh["final"]["frame"] == 60 and adh["max_attached_mass"]["shoe"]["value"] > 0
+    assert adh["final"]["frame"] == 120 and adh["max_attached_mass"]["shoe"]["value"] > 0

@@ -169,9 +169,9 @@ VISCOSITY = Section(
         "tolerance": Field("float", 1e-3, "Factor by which the implicit viscosity solve reduces its initial residual.", "", lo=0.0, hi=1.0, lo_open=True, hi_open=True),
         # iteration cap of the implicit solve (a capped solve is counted in the summary)
         "max_iterations": Field("int", 200, "Iteration cap of the implicit viscosity solve.", "", lo=1, hi=100000),
-        # start the implicit solve from the last step's viscous velocity change (same tolerance, far fewer
-        # iterations; NOT YET the default: it changes the settled-column result, see docs/performance.md)
-        "warm_start": Field("bool", False, "Start the implicit viscosity solve from the previous step's viscous velocity change (the tolerance stays relative to the residual at v*; solves more exactly, 3-4x faster; experimental, see docs/performance.md)."),
+        # start the implicit solve from the last step's viscous velocity change (same tolerance, 2-3x
+        # fewer iterations and a more exact solve; false = start from v*, the pre-0.2 behaviour)
+        "warm_start": Field("bool", True, "Start the implicit viscosity solve from the previous step's viscous velocity change (the tolerance stays relative to the residual at v*, so the solve is more exact and needs 2-10x fewer iterations; false starts from v*, see docs/performance.md)."),
     },
 )
 
