@@ -12,15 +12,16 @@ def brute_pairs(x, h):
     return set(zip(i.tolist(), j.tolist()))
 
 
+@pytest.mark.parametrize("cells_per_h", [1, 2])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-def test_neighbour_list_equals_brute_force(seed, dtype):
+def test_neighbour_list_equals_brute_force(seed, dtype, cells_per_h):
     rng = np.random.default_rng(seed)
     n, h = 1500, 0.05
     lo, hi = np.zeros(3), np.array([0.4, 0.3, 0.25])
     x = rng.uniform(lo - 0.05, hi + 0.05, size=(n, 3)).astype(dtype)  # some outside the grid box
     x[:50] = x[50]  # coincident points
-    grid = NeighbourGrid(lo, hi, h, n, dtype)
+    grid = NeighbourGrid(lo, hi, h, n, dtype, cells_per_h)
     perm = grid.sort(x)
     assert sorted(perm.tolist()) == list(range(n))  # a permutation
     xs = np.ascontiguousarray(x[perm])
@@ -32,6 +33,7 @@ def test_neighbour_list_equals_brute_force(seed, dtype):
     ns, nb = grid.build(xs)
     got = {(i, int(j)) for i in range(n) for j in nb[ns[i]:ns[i + 1]]}
     assert got == brute_pairs(xs.astype(np.float64), h) or got == brute_pairs(xs, dtype(h))
+    assert grid.stride > 51  # the 51 coincident points overflowed the first 48 slots: the rescan ran
 
 
 def test_cell_start_brackets_each_cell():

@@ -56,6 +56,7 @@ def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, f_flat, f
     f_flat, f_lone: kernel-fill deficits of a flat surface and a lone particle;
     conv_rate: c A [1/s]; t_air: T_e [°C].
     """
+    l2 = l * l
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         ti, ki = T[i], k_cond[i]
@@ -65,8 +66,9 @@ def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, f_flat, f
             dx = xi - x[j, 0]
             dy = yi - x[j, 1]
             dz = zi - x[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if r < l:
+            r2 = dx * dx + dy * dy + dz * dz
+            if r2 < l2:  # the heat kernel's support, tested before the square root
+                r = math.sqrt(r2)
                 acc += 0.5 * (ki + k_cond[j]) * m[j] / rho[j] * (T[j] - ti) * visc_laplacian(r, l, lap_coef)
         o = exposure_fraction(1.0 - rho[i] / rho0, f_flat, f_lone)
         exposure[i] = o

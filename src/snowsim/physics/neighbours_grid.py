@@ -1,6 +1,9 @@
 """Uniform-grid neighbour search with a parallel counting sort.
 
-The grid has cell size ``h`` (the support radius) over the domain box; a
+The grid has cell size ``h / cells_per_h`` (h the support radius; default
+h / 2, so a particle's neighbours lie in the 5 x 5 x 5 cells around it: 42 %
+fewer candidate distances than 3 x 3 x 3 cells of size h, 1.16x faster scan
+on stomp measured, h / 3 was 1.6x slower) over the domain box; a
 particle outside the box is clamped into the nearest boundary cell, which keeps
 the search exact (it only makes that cell fuller).  Each step:
 
@@ -10,10 +13,15 @@ the search exact (it only makes that cell fuller).  Each step:
    ``cell_start[c] : cell_start[c+1]`` once permuted);
 3. the caller permutes every per-particle array into that order (memory then
    follows the grid, which is what makes the neighbour loops fast);
-4. ``scan_neighbours`` (count, then fill): a CSR neighbour list
-   (``nbr_start[i] : nbr_start[i+1]`` indexes ``nbr``), self included, of all
-   j with ``|x_i - x_j| < h``, found in the 27 cells around i.  For each of the
-   9 (dy, dz) rows the three x-cells are contiguous in memory, so one range.
+4. ``scan_neighbours`` (one pass): every j with ``|x_i - x_j| < h``, self
+   included, found in the cells around i, written to particle i's own block
+   of ``stride`` slots (no race; a particle with more neighbours than slots is
+   counted, the stride grown and the scan repeated: rare, the stride only grows);
+   for each (dy, dz) row the x-cells are contiguous in memory, so one range;
+5. ``compact_neighbours``: the blocks packed into a CSR list
+   (``nbr_start[i] : nbr_start[i+1]`` indexes ``nbr``), the form every pair
+   loop reads.  One scan and a copy cost less than a counting scan and a
+   filling scan (both compute every distance).
 """
 
 import numpy as np
@@ -81,18 +89,18 @@ def permute_rows(src, perm, dst):
 
 
 @njit(inline="always", cache=True)
-def _row_range(cell_start, base, cx, nx):
-    x0 = cx - 1 if cx > 0 else 0
-    x1 = cx + 1 if cx < nx - 1 else nx - 1
+def _row_range(cell_start, base, cx, nx, reach):
+    x0 = cx - reach if cx >= reach else 0
+    x1 = cx + reach if cx + reach < nx else nx - 1
     return cell_start[base + x0], cell_start[base + x1 + 1]
 
 
 @njit(parallel=True, cache=True)
-def scan_neighbours(x, cell_start, lo, inv_cell, dims, h2, fill, nbr_count, nbr_start, nbr):
-    """Find every j (self included) with |x_i - x_j|^2 < h2 in the 27 cells around i.
+def scan_neighbours(x, cell_start, lo, inv_cell, dims, reach, h2, stride, nbr_count, slots):
+    """Find every j (self included) with |x_i - x_j|^2 < h2 in the (2 reach + 1)^3 cells around i.
 
-    fill = False: nbr_count[i] = how many; fill = True: write them to
-    nbr[nbr_start[i]:nbr_start[i+1]] (the same order both times).
+    nbr_count[i] = how many; the first ``stride`` of them go to
+    slots[i * stride : (i + 1) * stride] (a count above stride means: grow and rescan).
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     for i in prange(x.shape[0]):
@@ -100,46 +108,61 @@ def scan_neighbours(x, cell_start, lo, inv_cell, dims, h2, fill, nbr_count, nbr_
         cx = _cell_axis(xi, lo[0], inv_cell, nx)
         cy = _cell_axis(yi, lo[1], inv_cell, ny)
         cz = _cell_axis(zi, lo[2], inv_cell, nz)
-        k = nbr_start[i] if fill else 0
-        for z in range(max(cz - 1, 0), min(cz + 2, nz)):
-            for y in range(max(cy - 1, 0), min(cy + 2, ny)):
-                a, b = _row_range(cell_start, (z * ny + y) * nx, cx, nx)
+        base_i = i * stride
+        k = 0
+        for z in range(max(cz - reach, 0), min(cz + reach + 1, nz)):
+            for y in range(max(cy - reach, 0), min(cy + reach + 1, ny)):
+                a, b = _row_range(cell_start, (z * ny + y) * nx, cx, nx, reach)
                 for j in range(a, b):
                     dx = xi - x[j, 0]
                     dy = yi - x[j, 1]
                     dz = zi - x[j, 2]
                     if dx * dx + dy * dy + dz * dz < h2:
-                        if fill:
-                            nbr[k] = j
+                        if k < stride:
+                            slots[base_i + k] = j
                         k += 1
-        if not fill:
-            nbr_count[i] = k
+        nbr_count[i] = k
+
+
+@njit(parallel=True, cache=True)
+def compact_neighbours(slots, stride, nbr_start, nbr):
+    """nbr[nbr_start[i] + t] = slots[i * stride + t] for t < nbr_start[i+1] - nbr_start[i]."""
+    for i in prange(nbr_start.shape[0] - 1):
+        a = nbr_start[i]
+        base_i = i * stride
+        for t in range(nbr_start[i + 1] - a):
+            nbr[a + t] = slots[base_i + t]
 
 
 @njit(cache=True)
 def exclusive_scan(count, start):
-    """start[0] = 0, start[i+1] = start[i] + count[i]; returns the total."""
+    """start[0] = 0, start[i+1] = start[i] + count[i]; returns (total, largest count)."""
     total = 0
+    largest = 0
     start[0] = 0
     for i in range(count.shape[0]):
-        total += count[i]
+        c = count[i]
+        total += c
+        largest = max(largest, c)
         start[i + 1] = total
-    return total
+    return total, largest
 
 
 class NeighbourGrid:
     """Buffers of the grid search, allocated once and reused every step.
 
-    lo: lower corner of the grid [m], shape (3,); cell: cell size = h [m];
+    lo: lower corner of the grid [m], shape (3,); cell size h / cells_per_h [m];
     dims: cells per axis, shape (3,) int64.
     """
 
-    def __init__(self, lo, hi, h, n, dtype):
+    def __init__(self, lo, hi, h, n, dtype, cells_per_h=2):
         self.lo = np.asarray(lo, dtype=dtype)
         self.h = float(h)
-        self.inv_cell = dtype(1.0 / h)
+        self.reach = int(cells_per_h)  # cells searched on each side of a particle's own
+        cell = self.h / self.reach
+        self.inv_cell = dtype(1.0 / cell)
         ext = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
-        self.dims = np.maximum(1, np.ceil(ext / h).astype(np.int64))
+        self.dims = np.maximum(1, np.ceil(ext / cell).astype(np.int64))
         ncells = int(np.prod(self.dims))
         self.nchunks = max(1, get_num_threads())
         self.counts = np.zeros((self.nchunks, ncells), dtype=np.int64)
@@ -148,6 +171,8 @@ class NeighbourGrid:
         self.perm = np.zeros(n, dtype=np.int64)
         self.nbr_count = np.zeros(n, dtype=np.int64)
         self.nbr_start = np.zeros(n + 1, dtype=np.int64)
+        self.stride = 48  # slots per particle in the scan; grows when a particle has more neighbours
+        self.slots = np.zeros(max(self.stride * n, 1), dtype=np.int32)
         self.nbr = np.zeros(max(40 * n, 1), dtype=np.int32)
         self.h2 = dtype(h * h)
 
@@ -159,10 +184,14 @@ class NeighbourGrid:
 
     def build(self, x):
         """Neighbour list of x, which must already be in cell order (after ``sort``)."""
-        args = (x, self.cell_start, self.lo, self.inv_cell, self.dims, self.h2)
-        scan_neighbours(*args, False, self.nbr_count, self.nbr_start, self.nbr)
-        total = exclusive_scan(self.nbr_count, self.nbr_start)
+        args = (x, self.cell_start, self.lo, self.inv_cell, self.dims, self.reach, self.h2)
+        scan_neighbours(*args, self.stride, self.nbr_count, self.slots)
+        total, largest = exclusive_scan(self.nbr_count, self.nbr_start)
+        if largest > self.stride:  # a crowded particle: more slots for everyone, scan again
+            self.stride = int(largest * 1.25) + 8
+            self.slots = np.zeros(self.stride * x.shape[0], dtype=np.int32)
+            scan_neighbours(*args, self.stride, self.nbr_count, self.slots)
         if total > self.nbr.shape[0]:
             self.nbr = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
-        scan_neighbours(*args, True, self.nbr_count, self.nbr_start, self.nbr)
+        compact_neighbours(self.slots, self.stride, self.nbr_start, self.nbr)
         return self.nbr_start, self.nbr

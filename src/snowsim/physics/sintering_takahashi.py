@@ -29,6 +29,8 @@ carried, a hard jerk tears it.
 
 import math
 
+import numpy as np
+
 from numba import njit, prange
 
 from .sph_kernels_mueller2003 import w_poly6
@@ -44,28 +46,34 @@ def sintering_activity(T, t_cold, t_warm, theta):
 
 @njit(parallel=True, cache=True)
 def sintering_acceleration(x, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, acc):
-    """acc[i] += f_i^sint / rho_i [m/s^2]; contact = s, reach = (1 + beta) s [m]."""
+    """acc[i] += f_i^sint / rho_i [m/s^2]; contact = s, reach = (1 + beta) s [m].
+
+    Only pairs with contact < r < reach pull (b_ij > 0): the band is tested on r^2
+    before the square root, and sums run in the state's precision.
+    """
+    zero = np.zeros(1, dtype=x.dtype)[0]
+    contact2 = contact * contact
+    reach2 = reach * reach
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         bi = body[i]
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
+        thi = theta[i]
+        fx = zero
+        fy = zero
+        fz = zero
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if bi >= 0 and body[j] == bi:
+            th = 0.5 * (thi + theta[j])
+            if th <= 0.0 or (bi >= 0 and body[j] == bi):
                 continue
             dx = x[j, 0] - xi
             dy = x[j, 1] - yi
             dz = x[j, 2] - zi
             r2 = dx * dx + dy * dy + dz * dz
+            if r2 <= contact2 or r2 >= reach2:
+                continue
             r = math.sqrt(r2)
             b = min(r - contact, reach - r)
-            if b <= 0.0:
-                continue
-            th = 0.5 * (theta[i] + theta[j])
-            if th <= 0.0:
-                continue
             c = 0.5 * (q[i] + q[j]) * m[j] / rho[j] * th * b * w_poly6(r2, h2, poly6_coef) / r
             fx += c * dx
             fy += c * dy
