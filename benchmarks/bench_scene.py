@@ -6,8 +6,9 @@ usage: python benchmarks/bench_scene.py heat-drop [--warm 0.3] [--window 0.05] [
 
 Runs the scene for --warm simulated seconds (JIT compile and the first
 impact), then times --reps consecutive windows of --window simulated seconds
-and reports the medians (steps/s, wall s per simulated s, mean dt, CG
-iterations per step).
+and reports the medians (steps/s, wall s per simulated s, CPU ms per step of
+all threads, mean dt, CG iterations per step).  CPU time is less disturbed by
+other tenants of a shared machine than wall time (benchmarks/ab.py shows both).
 """
 
 import argparse
@@ -31,11 +32,12 @@ def main():
     rows = []
     for _ in range(a.reps):
         s0, it0 = sim.stats.steps, sim.stats.cg_iterations
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         sim.advance(a.window)
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
         steps = sim.stats.steps - s0
         rows.append({"steps_per_s": steps / wall, "wall_s_per_sim_s": wall / a.window,
+                     "cpu_ms_per_step": 1e3 * cpu / steps,
                      "dt_mean_s": a.window / steps, "cg_per_step": (sim.stats.cg_iterations - it0) / steps})
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     print(json.dumps({"scene": a.scene, "override": a.override, "particles": sim.state.n, "median": med,
