@@ -108,8 +108,12 @@ SIMULATION = Section(
         "cfl": Field("float", 0.4, "Courant number: dt <= cfl * h / (c + |v|max).", "", lo=0.0, hi=1.0, lo_open=True),
         # force limit: dt <= force_factor * sqrt(h / |a|max)
         "force_factor": Field("float", 0.25, "Force limit: dt <= force_factor * sqrt(h / |a|max).", "", lo=0.0, hi=1.0, lo_open=True),
-        # contact limit: dt <= contact_factor * sqrt(m / k_r) (Bell-2005 springs)
-        "contact_factor": Field("float", 0.3, "Contact limit: dt <= contact_factor * sqrt(m / k_r) of the wall springs.", "", lo=0.0, hi=1.0, lo_open=True),
+        # contact limit: dt <= contact_factor * sqrt(m / k_r) (Bell-2005 springs). Symplectic Euler keeps
+        # a spring with damping ratio 0.5 stable up to omega dt = 2 (sqrt(1 + 0.25) - 0.5) = 1.24, so 0.5
+        # allows (1.24 / 0.5)^2 = 6 springs pushing one particle the same way; at 0.5 the CFL limit
+        # binds first in both paper scenes (docs/performance.md: 1.29x fewer steps, metrics within the
+        # spread of a half-step run)
+        "contact_factor": Field("float", 0.5, "Contact limit: dt <= contact_factor * sqrt(m / k_r) of the wall springs.", "", lo=0.0, hi=1.0, lo_open=True),
         # viscous limit (explicit viscosity only): dt <= viscous_factor * rho0 h^2 / eta_max
         "viscous_factor": Field("float", 0.1, "Explicit-viscosity limit: dt <= viscous_factor * rho0 * h^2 / eta_max (unused with implicit viscosity).", "", lo=0.0, hi=1.0, lo_open=True),
         # gravitational acceleration [m/s^2]
