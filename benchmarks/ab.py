@@ -7,8 +7,9 @@ session), so a number from yesterday says little.  This script exports the
 baseline commit to a temporary folder (``git archive``), then alternates
 baseline and working-tree runs of ``benchmarks/bench_scene.py`` (each a fresh
 process, JIT warmed inside it) ``--rounds`` times and reports each pair's
-ratio (steps/s, and CPU time per step of all threads: less disturbed by
-other tenants of the machine) and the median ratios.  Options after ``--`` go to bench_scene.py
+ratio (steps/s; CPU time per step of all threads, less disturbed by other
+tenants of the machine; wall seconds per simulated second, which also counts
+a change of the time step) and the median ratios.  Options after ``--`` go to bench_scene.py
 (default ``--warm 0.6 --window 0.05 --reps 5``).
 """
 
@@ -62,17 +63,22 @@ def main(argv=None):
             w = bench(ROOT / "src", a.scene, extra)["median"]
             ratio = w["steps_per_s"] / b["steps_per_s"]
             cpu_ratio = b["cpu_ms_per_step"] / w["cpu_ms_per_step"]
+            sim_ratio = b["wall_s_per_sim_s"] / w["wall_s_per_sim_s"]  # counts a larger time step too
             rows.append({"baseline_steps_per_s": b["steps_per_s"], "work_steps_per_s": w["steps_per_s"],
-                         "ratio": ratio, "cpu_ratio": cpu_ratio,
+                         "ratio": ratio, "cpu_ratio": cpu_ratio, "sim_time_ratio": sim_ratio,
+                         "baseline_wall_s_per_sim_s": b["wall_s_per_sim_s"], "work_wall_s_per_sim_s": w["wall_s_per_sim_s"],
                          "baseline_cpu_ms_per_step": b["cpu_ms_per_step"], "work_cpu_ms_per_step": w["cpu_ms_per_step"], "baseline_dt_s": b["dt_mean_s"], "work_dt_s": w["dt_mean_s"],
                          "baseline_cg": b["cg_per_step"], "work_cg": w["cg_per_step"]})
             print(f"round {r + 1}: baseline {b['steps_per_s']:.1f} steps/s, working tree "
                   f"{w['steps_per_s']:.1f} steps/s, ratio {ratio:.3f}; CPU {b['cpu_ms_per_step']:.2f} vs "
-                  f"{w['cpu_ms_per_step']:.2f} ms/step, ratio {cpu_ratio:.3f}", flush=True)
+                  f"{w['cpu_ms_per_step']:.2f} ms/step, ratio {cpu_ratio:.3f}; wall s / sim s "
+                  f"{b['wall_s_per_sim_s']:.1f} vs {w['wall_s_per_sim_s']:.1f}, ratio {sim_ratio:.3f}", flush=True)
     med = statistics.median(r["ratio"] for r in rows)
     cpu_med = statistics.median(r["cpu_ratio"] for r in rows)
+    sim_med = statistics.median(r["sim_time_ratio"] for r in rows)
     print(json.dumps({"scene": a.scene, "baseline": a.baseline, "bench_args": extra, "rounds": rows,
-                      "median_ratio": med, "median_cpu_ratio": cpu_med}, indent=2))
+                      "median_ratio": med, "median_cpu_ratio": cpu_med,
+                      "median_sim_time_ratio": sim_med}, indent=2))
 
 
 if __name__ == "__main__":
