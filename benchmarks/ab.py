@@ -67,7 +67,8 @@ def main(argv=None):
             rows.append({"baseline_steps_per_s": b["steps_per_s"], "work_steps_per_s": w["steps_per_s"],
                          "ratio": ratio, "cpu_ratio": cpu_ratio, "sim_time_ratio": sim_ratio,
                          "baseline_wall_s_per_sim_s": b["wall_s_per_sim_s"], "work_wall_s_per_sim_s": w["wall_s_per_sim_s"],
-                         "baseline_cpu_ms_per_step": b["cpu_ms_per_step"], "work_cpu_ms_per_step": w["cpu_ms_per_step"], "baseline_dt_s": b["dt_mean_s"], "work_dt_s": w["dt_mean_s"],
+                         "baseline_cpu_ms_per_step": b["cpu_ms_per_step"], "work_cpu_ms_per_step": w["cpu_ms_per_step"],
+                         "baseline_dt_s": b["dt_mean_s"], "work_dt_s": w["dt_mean_s"],
                          "baseline_cg": b["cg_per_step"], "work_cg": w["cg_per_step"]})
             print(f"round {r + 1}: baseline {b['steps_per_s']:.1f} steps/s, working tree "
                   f"{w['steps_per_s']:.1f} steps/s, ratio {ratio:.3f}; CPU {b['cpu_ms_per_step']:.2f} vs "

@@ -2,7 +2,7 @@
 
 The grid has cell size ``h / cells_per_h`` (h the support radius; default
 h / 2, so a particle's neighbours lie in the 5 x 5 x 5 cells around it: 42 %
-fewer candidate distances than 3 x 3 x 3 cells of size h, 1.16x faster scan
+fewer candidate distances than 3 x 3 x 3 cells of size h, 1.13x faster scan
 on stomp measured, h / 3 was 1.6x slower) over the domain box; a
 particle outside the box is clamped into the nearest boundary cell, which keeps
 the search exact (it only makes that cell fuller).  Each step:

@@ -29,8 +29,6 @@ carried, a hard jerk tears it.
 
 import math
 
-import numpy as np
-
 from numba import njit, prange
 
 from .sph_kernels_mueller2003 import w_poly6
@@ -49,18 +47,17 @@ def sintering_acceleration(x, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_
     """acc[i] += f_i^sint / rho_i [m/s^2]; contact = s, reach = (1 + beta) s [m].
 
     Only pairs with contact < r < reach pull (b_ij > 0): the band is tested on r^2
-    before the square root, and sums run in the state's precision.
+    before the square root.
     """
-    zero = np.zeros(1, dtype=x.dtype)[0]
     contact2 = contact * contact
     reach2 = reach * reach
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         bi = body[i]
         thi = theta[i]
-        fx = zero
-        fy = zero
-        fz = zero
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             th = 0.5 * (thi + theta[j])
