@@ -160,6 +160,24 @@ def _draw_box(ax, lo, hi, right, up):
                 ax.plot([s @ right, e @ right], [s @ up, e @ up], color="0.75", lw=0.8, zorder=0)
 
 
+def _finish_axis(ax, ylabel: str, xlabel: str | None = None) -> None:
+    """Label, legend and light grid: the look shared by every panel of the plots."""
+    ax.set_ylabel(ylabel)
+    if xlabel:
+        ax.set_xlabel(xlabel)
+    ax.legend()
+    ax.grid(alpha=0.3)
+
+
+def _save_figure(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def _temperature_plot(series, dest: Path) -> Path:
     import matplotlib.pyplot as plt
 
@@ -168,20 +186,11 @@ def _temperature_plot(series, dest: Path) -> Path:
     a1.plot(t, series["T_snow"], color="tab:blue", label="snow (mean)")
     if not all(math.isnan(v) for v in series["T_object"]):
         a1.plot(t, series["T_object"], color="tab:red", label="object (mean)")
-    a1.set_ylabel("temperature [°C]")
-    a1.legend()
-    a1.grid(alpha=0.3)
+    _finish_axis(a1, "temperature [°C]")
     a2.plot(t, series["dQ_snow"], color="tab:blue", label="gained by snow")
     a2.plot(t, series["dQ_object"], color="tab:red", label="gained by object")
-    a2.set_ylabel("heat exchanged\n[sum of T - T0 over particles, K]")
-    a2.set_xlabel("time [s]")
-    a2.legend()
-    a2.grid(alpha=0.3)
-    fig.tight_layout()
-    path = dest / "temperature.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    _finish_axis(a2, "heat exchanged\n[sum of T - T0 over particles, K]", "time [s]")
+    return _save_figure(fig, dest / "temperature.png")
 
 
 def read_metrics(path: Path) -> dict:
@@ -210,9 +219,7 @@ def metrics_plot(csv_path: Path, path: Path) -> Path:
         if name.startswith("attached_mass["):
             a1.plot(t, 1e3 * m[name], label=f"attached to {name[len('attached_mass['):-1]}")
     a1.plot(t, 1e3 * m["scattered_mass"], color="tab:orange", label="scattered (airborne)")
-    a1.set_ylabel("snow mass [g]")
-    a1.legend()
-    a1.grid(alpha=0.3)
+    _finish_axis(a1, "snow mass [g]")
     a2.plot(t, 100 * m["footprint_depth"], color="tab:green", label="depth")
     a2.set_ylabel("footprint depth [cm]")
     a2b = a2.twinx()
@@ -222,14 +229,8 @@ def metrics_plot(csv_path: Path, path: Path) -> Path:
     a2.grid(alpha=0.3)
     a3.fill_between(t, m["T_snow_min"], m["T_snow_max"], color="tab:blue", alpha=0.2, label="min .. max")
     a3.plot(t, m["T_snow_mean"], color="tab:blue", label="mean")
-    a3.set_ylabel("snow temperature [°C]")
-    a3.set_xlabel("time [s]")
-    a3.legend()
-    a3.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    _finish_axis(a3, "snow temperature [°C]", "time [s]")
+    return _save_figure(fig, path)
 
 
 def _video(pngs, path: Path, fps: float) -> Path:
