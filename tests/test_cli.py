@@ -83,3 +83,39 @@ def test_python_api_step_and_run(make_scene, tmp_path):
     summary = sim.run(out=None, progress=False, duration=0.01)  # runs on to t = 0.01 s
     assert summary["status"] == "completed"
     assert sim.state.time == pytest.approx(0.01)
+
+
+def test_disk_full_stops_cleanly_and_keeps_complete_frames(make_scene, tmp_path, capsys, monkeypatch):
+    """A frame that cannot be written (ENOSPC) stops the run with exit 4 and a message naming the
+    file; the frames before it are complete, no partial file is left, the summary says why."""
+    import errno
+
+    import tomli_w
+    from conftest import BASE, deep_merge
+
+    import snowsim.output as output
+
+    real_savez = np.savez
+    calls = {"n": 0}
+
+    def savez_until_full(path, **arrays):
+        calls["n"] += 1
+        if calls["n"] > 2:  # frames 0 and 1 fit; frame 2 fills the disk half-way through
+            with open(path, "wb") as f:
+                f.write(b"partial")
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_savez(path, **arrays)
+
+    monkeypatch.setattr(output.np, "savez", savez_until_full)
+    p = tmp_path / "s.toml"
+    p.write_text(tomli_w.dumps(deep_merge(BASE, {"simulation": {"duration": 0.04, "fps": 50}})))
+    code = main(["run", str(p), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 4
+    assert "frame_00002.npz" in err and "No space left on device" in err and "Traceback" not in err
+    frames = sorted(f.name for f in (tmp_path / "o" / "frames").iterdir())
+    assert frames == ["frame_00000.npz", "frame_00001.npz"]  # the partial frame 2 was removed
+    assert np.load(tmp_path / "o" / "frames" / "frame_00001.npz")["x"].shape[1] == 3
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "No space left on device" in summary["reason"]
+    assert summary["frames"] == 2

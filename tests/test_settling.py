@@ -7,8 +7,8 @@ The SPH gradient of a linear field p = a z is a M, with M the first moment
 M_i = sum_j V_j (z_j - z_i) (grad W_ij)_z of the particle packing (1 in the
 continuum; 0.947 on the h = 2 s cubic lattice, test_gradient_moment_on_lattice;
 about 0.92 in the settled, slightly disordered packing).  So the discrete
-column stands at slope -rho_0 g / M: the tests check that within 5 % with M
-measured on the packing, and the slope itself against -rho_0 g within 12 %.
+column stands at slope -rho_0 g / M: the tests check that within 10 % with M
+measured on the packing, and the slope itself against -rho_0 g within 20 %.
 
 The column is Newtonian (eta = 30 Pa s): its sloshing decays at about
 nu (pi / 2H)^2 = 3 /s, and the slow particle-scale rearrangement of the
@@ -16,6 +16,15 @@ packing (eta / (rho_0 g s) = 0.8 s) has mostly run out by 1 s.  With an
 accurate viscous solve a stiffer column (eta = 100 Pa s) is still 13 % steep
 at 1.5 s (measured), so the settling time is what the viscosity buys here.
 Slopes are averaged over 25 samples in 1.0-1.5 s.
+
+The settled packing is chaotic: perturbations at the rounding level move the
+result.  Measured over 8 runs of this column (float32 and float64, with and
+without fast-math kernels, 0.01-0.1 % of a spacing of initial jitter): slope
+7.6-16.6 % steeper than rho_0 g, slope * M off by -0.6..+7.5 %.  Run on to
+3-4 s, float32 and float64 both level out at about +12 % / +3.5 %, with the
+99th-percentile speed still 5 mm/s (the column never comes fully to rest).
+The tolerances below (20 % and 10 %) cover that spread; a pressure force off
+by the factor 2 of the printed Müller form fails them by far.
 """
 
 import numpy as np
@@ -38,7 +47,7 @@ def gradient_moment(st, md, sel):
     nbr_start, nbr = grid.build(xs)
     nbr = nbr[: nbr_start[-1]]
     gw = np.zeros((nbr.shape[0], 3))
-    pair_gradients(xs, ms, rs, nbr_start, nbr, md.h, md.grad_coef, gw)
+    pair_gradients(xs, ms, rs, np.full(st.n, -1, np.int32), nbr_start, nbr, md.h, md.grad_coef, False, gw, gw)
     owner = np.repeat(np.arange(st.n), np.diff(nbr_start))
     moment = np.bincount(owner, weights=(xs[nbr, 2] - xs[owner, 2]) * gw[:, 2], minlength=st.n)
     inverse = np.empty_like(perm)
@@ -103,14 +112,14 @@ def test_density_near_rest_density(column):
 
 
 def test_pressure_is_hydrostatic(column):
-    """Slope of p against height in the interior = -rho_0 g within 12 % (see module doc)."""
-    assert column.mean_slope == pytest.approx(-column.model.rho0 * G, rel=0.12)
+    """Slope of p against height in the interior = -rho_0 g within 20 % (see module doc)."""
+    assert column.mean_slope == pytest.approx(-column.model.rho0 * G, rel=0.20)
 
 
 def test_pressure_balances_gravity_on_the_packing(column):
-    """The discrete balance: slope * M = -rho_0 g within 5 %, M measured on the settled packing."""
+    """The discrete balance: slope * M = -rho_0 g within 10 %, M measured on the settled packing."""
     assert 0.85 < column.mean_moment < 1.0  # a packing of SPH particles, not a broken one
-    assert column.mean_slope * column.mean_moment == pytest.approx(-column.model.rho0 * G, rel=0.05)
+    assert column.mean_slope * column.mean_moment == pytest.approx(-column.model.rho0 * G, rel=0.10)
 
 
 def test_gradient_moment_on_lattice():
@@ -134,6 +143,6 @@ def test_gradient_moment_on_lattice():
 def test_mueller_printed_form_doubles_the_pressure(make_scene):
     """Müller's (p_i + p_j)/2 form estimates grad p / 2 in the bulk (docs/physics.md), so the
     column stands at twice the hydrostatic pressure: slope -2 rho_0 g / M, within 8 % (measured
-    4 %: this form also carries p_i sum_j V_j grad W_ij, which vanishes only on a perfect lattice)."""
+    3.3-4.7 % over three perturbed runs: this form also carries p_i sum_j V_j grad W_ij, which vanishes only on a perfect lattice)."""
     sim = settled_column(make_scene, "mueller2003")
     assert sim.mean_slope * sim.mean_moment == pytest.approx(-2 * sim.model.rho0 * G, rel=0.08)

@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 
 def _error(msg: str, code: int) -> int:
@@ -100,7 +100,7 @@ def _cmd_schema(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .output import OutputError
+    from .output import OutputError, OutputWriteError
     from .scene import load_scene
     from .simulation import Simulation, SimulationError
 
@@ -111,6 +111,8 @@ def _cmd_run(args) -> int:
     sim = Simulation(scene)
     try:
         summary = sim.run(out=args.out, progress=not args.quiet, overwrite=args.overwrite)
+    except OutputWriteError as e:
+        return _error(f"{e}\n  in {args.out}; free space or choose another --out and run again", EXIT_OUTPUT)
     except OutputError as e:
         return _error(str(e), EXIT_INPUT)
     except SimulationError as e:

@@ -24,11 +24,27 @@ class OutputError(OSError):
     """The output folder cannot be used."""
 
 
+class OutputWriteError(OutputError):
+    """A file of the run could not be written (disk full, folder removed, ...): the run stops."""
+
+
+def _write_failed(path: Path, tmp: Path, e: OSError) -> OutputError:
+    """Remove the partial temporary file and say which file could not be written and why."""
+    try:
+        tmp.unlink(missing_ok=True)
+    except OSError:
+        pass
+    return OutputWriteError(f"{path}: cannot be written ({e.strerror or e})")
+
+
 def _atomic_write_bytes(path: Path, data: bytes):
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError as e:
+        raise _write_failed(path, tmp, e) from None
 
 
 class RunWriter:
@@ -65,18 +81,24 @@ class RunWriter:
         arrays["body_angular_velocity"] = b.omegas()
         path = self.frames / f"frame_{k:05d}.npz"
         tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
+        try:
+            np.savez(tmp, **arrays)
+            os.replace(tmp, path)
+        except OSError as e:
+            raise _write_failed(path, tmp, e) from None
 
     def write_metrics(self, columns: list[str], row: dict):
         """Append one row to ``DIR/metrics.csv`` (header written with the first row)."""
         path = self.dir / "metrics.csv"
         first = row["frame"] == 0 or not path.exists()
-        with open(path, "w" if first else "a", encoding="utf-8", newline="") as f:
-            w = csv.writer(f)
-            if first:
-                w.writerow(columns)
-            w.writerow([_csv(row[c]) for c in columns])
+        try:
+            with open(path, "w" if first else "a", encoding="utf-8", newline="") as f:
+                w = csv.writer(f)
+                if first:
+                    w.writerow(columns)
+                w.writerow([_csv(row[c]) for c in columns])
+        except OSError as e:
+            raise OutputWriteError(f"{path}: cannot be written ({e.strerror or e})") from None
 
     def write_summary(self, summary: dict):
         summary = dict(summary, snowsim_version=__version__)

@@ -31,7 +31,6 @@ from .physics.sph_kernels_mueller2003 import pair_gradients
 from .physics.pressure_mueller2003 import density_summation, equation_of_state, pressure_gravity_acceleration
 from .physics.viscosity_herschel_bulkley import (
     ImplicitViscosity,
-    viscous_pair_gradients,
     stress_divergence_acceleration,
     velocity_gradient,
     viscous_stress,
@@ -126,7 +125,11 @@ class Simulation:
         if self._grad_w.shape[0] < nbr.shape[0]:
             self._grad_w = np.zeros((nbr.shape[0], 3), dtype=md.dtype)
         grad_w = self._grad_w
-        pair_gradients(st.x, st.m, st.rho, nbr_start, nbr, md.h, md.grad_coef, grad_w)
+        split = md.viscosity_enabled and md.has_bodies  # viscosity sees no snow-object pairs
+        if split and self._grad_w_visc.shape[0] < grad_w.shape[0]:
+            self._grad_w_visc = np.zeros_like(grad_w)
+        pair_gradients(st.x, st.m, st.rho, st.body, nbr_start, nbr, md.h, md.grad_coef, split, grad_w,
+                       self._grad_w_visc)
         pressure_gravity_acceleration(st.rho, st.p, nbr_start, nbr, grad_w, md.pressure_scale, md.gravity, st.acc)
         wall_contact_acceleration(st.x, st.v, st.m, md.lo, md.hi, md.walled, md.radius, md.wall_k_r,
                                   md.wall_zeta, md.wall_friction, md.wall_zeta_t, st.acc)
@@ -141,12 +144,7 @@ class Simulation:
             t_air = air_temperature(md.air_temperature_curve, md.air_temperature, st.time)
             heat_rate(st.x, st.m, st.rho, st.T, st.k_cond, nbr_start, nbr, md.heat_radius, md.heat_lap_coef,
                       md.rho0, md.exposure_flat, md.exposure_lone, md.convection_rate, t_air, st.exposure, st.dTdt)
-        grad_v = grad_w
-        if md.viscosity_enabled and md.has_bodies:
-            if self._grad_w_visc.shape[0] < grad_w.shape[0]:
-                self._grad_w_visc = np.zeros_like(grad_w)
-            viscous_pair_gradients(st.body, nbr_start, nbr, grad_w, self._grad_w_visc)
-            grad_v = self._grad_w_visc
+        grad_v = self._grad_w_visc if split else grad_w
         if md.viscosity_enabled:
             velocity_gradient(st.v, nbr_start, nbr, grad_v, self._gradv)
             md.eta_kernel(self._gradv, md.mu, md.flow_index, md.yield_stress, md.regularisation, md.eta_max, st.eta)
@@ -242,7 +240,7 @@ class Simulation:
         a summary with ``status = "failed"`` are kept.
         """
         from .metrics import AdhesionMetrics
-        from .output import RunWriter
+        from .output import OutputWriteError, RunWriter
         from .progress import Progress
 
         duration = self.model.duration if duration is None else duration
@@ -279,6 +277,9 @@ class Simulation:
         except SimulationError as e:
             status, reason = "failed", str(e)
             raise
+        except OutputWriteError as e:
+            status, reason = "failed", f"{e}; the run stopped at t = {self.state.time:.6g} s"
+            raise OutputWriteError(f"{reason}; the {frames_written} frames written before are complete") from None
         except KeyboardInterrupt:
             status, reason = "interrupted", "interrupted by the user"
             raise
@@ -288,7 +289,11 @@ class Simulation:
             summary = self.summary(wall, status, reason, frames_written, self.stats.steps - steps0)
             summary["adhesion"] = metrics.summary()
             if writer:
-                writer.write_summary(summary)
+                try:
+                    writer.write_summary(summary)
+                except OutputWriteError:
+                    if status == "completed":
+                        raise  # else the run's own error (maybe the same full disk) is the one to report
         return summary
 
     def summary(self, wall_time: float, status: str = "completed", reason: str = "", frames: int = 0,

@@ -3,3 +3,16 @@
 Every function here takes flat NumPy arrays (never objects) and is compiled
 with Numba.  Parallel loops write only to their own particle's slot.
 """
+
+FASTMATH = {"reassoc", "contract", "arcp", "nsz"}  # a set: Numba accepts no frozenset
+"""LLVM fast-math flags of the neighbour-pair kernels that a benchmark showed to gain from them.
+
+reassoc (reorder sums), contract (fused multiply-add), arcp (multiply by a
+reciprocal), nsz (ignore the sign of zero).  Deliberately not ``nnan``/``ninf``:
+a NaN must still propagate so a blown-up run is caught by the step's finiteness
+check.  Results move at the float32 rounding level (relative 1e-7..1e-6).
+Measured per kernel on the stomp scene (docs/performance.md): density 1.4-1.6x,
+velocity gradient 1.2-1.4x, heat 1.2-1.35x, pair gradients, stress divergence,
+Jacobi diagonal 1.15x; the neighbour scan and the coupling gained nothing and
+stay without.
+"""

@@ -31,6 +31,8 @@ import math
 
 from numba import njit, prange
 
+from . import FASTMATH
+
 from .sph_kernels_mueller2003 import visc_laplacian
 
 EXPOSURE_DEADBAND = 0.02
@@ -48,7 +50,7 @@ def exposure_fraction(f, f_flat, f_lone):
     return min(0.5 + 0.5 * (f - f_flat) / (f_lone - f_flat), 1.0)
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
 def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, f_flat, f_lone, conv_rate, t_air,
               exposure, dTdt):
     """dTdt[i] = conduction (9) + convection (10) [K/s]; exposure[i] = o_i.

@@ -24,6 +24,8 @@ Gravity ``f_i^g = rho_i g`` is added as the acceleration ``g``.
 
 from numba import njit, prange
 
+from . import FASTMATH
+
 from .sph_kernels_mueller2003 import w_poly6
 
 PRESSURE_FORMS = {
@@ -33,7 +35,7 @@ PRESSURE_FORMS = {
 """Pressure-force variants by scene name -> scale of Müller's sum."""
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
 def density_summation(x, m, nbr_start, nbr, h2, poly6_coef, rho):
     """rho[i] = sum_j m_j W_poly6(|x_i - x_j|, h) [kg/m^3]."""
     for i in prange(x.shape[0]):

@@ -31,7 +31,8 @@ import math
 
 from numba import njit, prange
 
-from .sph_kernels_mueller2003 import w_poly6
+from . import FASTMATH
+
 
 
 @njit(parallel=True, cache=True)
@@ -42,40 +43,39 @@ def sintering_activity(T, t_cold, t_warm, theta):
         theta[i] = min(max((T[i] - t_cold) * inv, 0.0), 1.0)
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
 def sintering_acceleration(x, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, acc):
     """acc[i] += f_i^sint / rho_i [m/s^2]; contact = s, reach = (1 + beta) s [m].
 
-    Only pairs with contact < r < reach pull (b_ij > 0): the band is tested on r^2
-    before the square root.
+    Written without branches on the pair: b_ij = max(0, ...) is 0 outside the
+    band contact < r < reach, theta = 0 makes the term 0, and a pair inside one
+    body is multiplied by 0.  About 40 % of the neighbour pairs of a packing
+    fall in the band (beta = 0.5), so a band test mispredicts often; the
+    branch-free loop ran 1.5-2x faster on the stomp scene (docs/performance.md).
     """
-    contact2 = contact * contact
-    reach2 = reach * reach
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         bi = body[i]
         thi = theta[i]
+        qi = q[i]
         fx = 0.0
         fy = 0.0
         fz = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            th = 0.5 * (thi + theta[j])
-            if th <= 0.0 or (bi >= 0 and body[j] == bi):
-                continue
             dx = x[j, 0] - xi
             dy = x[j, 1] - yi
             dz = x[j, 2] - zi
             r2 = dx * dx + dy * dy + dz * dz
-            if r2 <= contact2 or r2 >= reach2:
-                continue
             r = math.sqrt(r2)
-            b = min(r - contact, reach - r)
-            c = 0.5 * (q[i] + q[j]) * m[j] / rho[j] * th * b * w_poly6(r2, h2, poly6_coef) / r
+            b = max(min(r - contact, reach - r), 0.0)  # 0 outside the band, so r > contact > 0 below
+            other = 0.0 if (bi >= 0 and body[j] == bi) else 1.0
+            d = max(h2 - r2, 0.0)  # poly6 without its coefficient (applied once below)
+            c = other * (qi + q[j]) * (thi + theta[j]) * m[j] / rho[j] * b * (d * d * d) / max(r, contact)
             fx += c * dx
             fy += c * dy
             fz += c * dz
-        inv = 1.0 / rho[i]
+        inv = 0.25 * poly6_coef / rho[i]  # the two pair means (q_i + q_j)/2 and (theta_i + theta_j)/2
         acc[i, 0] += fx * inv
         acc[i, 1] += fy * inv
         acc[i, 2] += fz * inv

@@ -14,6 +14,8 @@ import math
 
 from numba import njit, prange
 
+from . import FASTMATH
+
 
 def poly6_coef(h: float) -> float:
     """Normalisation 315 / (64 pi h^9) of the poly6 kernel [1/m^3 / m^6]."""
@@ -60,15 +62,21 @@ def visc_laplacian(r, h, coef):
     return coef * (h - r)
 
 
-@njit(parallel=True, cache=True)
-def pair_gradients(x, m, rho, nbr_start, nbr, h, grad_coef, grad_w):
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def pair_gradients(x, m, rho, body, nbr_start, nbr, h, grad_coef, split, grad_w, grad_w_visc):
     """grad_w[k] = V_j grad_i W_spiky(x_i - x_j, h) for neighbour pair k = (i, j) [1/m].
 
     V_j = m_j / rho_j.  Computed once per step and shared by the pressure force,
-    the velocity gradient (6) and the stress divergence (3).
+    the velocity gradient (6) and the stress divergence (3).  With ``split``
+    the same pass also writes ``grad_w_visc``: grad_w for pairs of one kind
+    (snow-snow, object-object) and 0 for snow-object pairs (body[i] < 0 is
+    snow), the gradients the viscosity uses when there are bodies (see
+    ``viscosity_herschel_bulkley.velocity_gradient``); without ``split``
+    grad_w_visc is not touched (any array will do).
     """
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        snow_i = body[i] < 0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             dx = xi - x[j, 0]
@@ -76,6 +84,14 @@ def pair_gradients(x, m, rho, nbr_start, nbr, h, grad_coef, grad_w):
             dz = zi - x[j, 2]
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
             c = m[j] / rho[j] * spiky_grad_scale(r, h, grad_coef)
-            grad_w[k, 0] = c * dx
-            grad_w[k, 1] = c * dy
-            grad_w[k, 2] = c * dz
+            gx = c * dx
+            gy = c * dy
+            gz = c * dz
+            grad_w[k, 0] = gx
+            grad_w[k, 1] = gy
+            grad_w[k, 2] = gz
+            if split:
+                keep = 1.0 if (body[j] < 0) == snow_i else 0.0
+                grad_w_visc[k, 0] = keep * gx
+                grad_w_visc[k, 1] = keep * gy
+                grad_w_visc[k, 2] = keep * gz

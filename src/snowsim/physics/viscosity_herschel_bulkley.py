@@ -42,16 +42,18 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from . import FASTMATH
+
 GAMMA_FLOOR = 1e-12
 """Shear rates below this [1/s] are treated as this (avoids 0/0)."""
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
 def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
     """gradv[i] = (grad v)_i = sum_j (v_j - v_i) (x) V_j grad W_ij, row-major 3x3 as 9 [1/s], eq. (6).
 
     grad_w: V_j grad W_ij per neighbour pair (``sph_kernels_mueller2003.pair_gradients``),
-    with snow-object pairs zeroed (``viscous_pair_gradients``) when there are
+    with snow-object pairs zeroed (``pair_gradients(..., split=True)``) when there are
     bodies: viscosity acts within the snow only, so a body is a free-slip
     boundary for it (tangential grip is the Bell friction, adhesion is
     sintering; a viscous no-slip would glue any snow to any body).
@@ -94,17 +96,6 @@ def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
         gradv[i, 6] = g20
         gradv[i, 7] = g21
         gradv[i, 8] = g22
-
-
-@njit(parallel=True, cache=True)
-def viscous_pair_gradients(body, nbr_start, nbr, grad_w, out):
-    """out[k] = grad_w[k] for snow-snow and object-object pairs, 0 for snow-object pairs."""
-    for i in prange(body.shape[0]):
-        snow_i = body[i] < 0
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            keep = (body[nbr[k]] < 0) == snow_i
-            for c in range(3):
-                out[k, c] = grad_w[k, c] if keep else 0.0
 
 
 @njit(inline="always", cache=True)
@@ -170,7 +161,7 @@ def viscous_stress(gradv, eta, tau):
         tau[i, 5] = e * (g[5] + g[7])
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
 def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
     """out[i] = f_i / rho_i with f_i = sum_j (tau_i + tau_j) . V_j grad W_ij [m/s^2]
     (grad_w as in ``velocity_gradient``)."""
@@ -200,7 +191,7 @@ def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
         out[i, 2] = fz * inv
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
 def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, diag):
     """Approximate diagonal of the implicit operator, for preconditioning:
     d_i = m_i/dt + V_i^2 sum_j (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j [kg/s]
