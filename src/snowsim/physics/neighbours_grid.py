@@ -101,8 +101,14 @@ def scan_neighbours(x, cell_start, lo, inv_cell, dims, reach, h2, stride, nbr_co
 
     nbr_count[i] = how many; the first ``stride`` of them go to
     slots[i * stride : (i + 1) * stride] (a count above stride means: grow and rescan).
+
+    Branch-free: every candidate is written to the next free slot and the slot
+    is kept (k += 1) only if it is within h.  About a third of the candidates
+    of the 5 x 5 x 5 cells are, so a test-and-write branch mispredicts often;
+    this ran 1.11-1.32x faster on the stomp scene (docs/performance.md).
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
+    last = stride - 1  # past the stride the last slot is overwritten: the count then forces a rescan
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         cx = _cell_axis(xi, lo[0], inv_cell, nx)
@@ -117,10 +123,8 @@ def scan_neighbours(x, cell_start, lo, inv_cell, dims, reach, h2, stride, nbr_co
                     dx = xi - x[j, 0]
                     dy = yi - x[j, 1]
                     dz = zi - x[j, 2]
-                    if dx * dx + dy * dy + dz * dz < h2:
-                        if k < stride:
-                            slots[base_i + k] = j
-                        k += 1
+                    slots[base_i + min(k, last)] = j
+                    k += 1 if dx * dx + dy * dy + dz * dz < h2 else 0
         nbr_count[i] = k
 
 
