@@ -28,12 +28,13 @@ class OutputWriteError(OutputError):
     """A file of the run could not be written (disk full, folder removed, ...): the run stops."""
 
 
-def _write_failed(path: Path, tmp: Path, e: OSError) -> OutputError:
-    """Remove the partial temporary file and say which file could not be written and why."""
-    try:
-        tmp.unlink(missing_ok=True)
-    except OSError:
-        pass
+def _write_failed(path: Path, e: OSError, tmp: Path | None = None) -> OutputWriteError:
+    """Remove the partial temporary file (if any) and say which file could not be written and why."""
+    if tmp is not None:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
     return OutputWriteError(f"{path}: cannot be written ({e.strerror or e})")
 
 
@@ -44,7 +45,7 @@ def _atomic_write_bytes(path: Path, data: bytes):
             f.write(data)
         os.replace(tmp, path)
     except OSError as e:
-        raise _write_failed(path, tmp, e) from None
+        raise _write_failed(path, e, tmp) from None
 
 
 class RunWriter:
@@ -85,7 +86,7 @@ class RunWriter:
             np.savez(tmp, **arrays)
             os.replace(tmp, path)
         except OSError as e:
-            raise _write_failed(path, tmp, e) from None
+            raise _write_failed(path, e, tmp) from None
 
     def write_metrics(self, columns: list[str], row: dict):
         """Append one row to ``DIR/metrics.csv`` (header written with the first row)."""
@@ -98,7 +99,7 @@ class RunWriter:
                     w.writerow(columns)
                 w.writerow([_csv(row[c]) for c in columns])
         except OSError as e:
-            raise OutputWriteError(f"{path}: cannot be written ({e.strerror or e})") from None
+            raise _write_failed(path, e) from None
 
     def write_summary(self, summary: dict):
         summary = dict(summary, snowsim_version=__version__)
