@@ -143,6 +143,7 @@ def test_gradient_moment_on_lattice():
 def test_mueller_printed_form_doubles_the_pressure(make_scene):
     """Müller's (p_i + p_j)/2 form estimates grad p / 2 in the bulk (docs/physics.md), so the
     column stands at twice the hydrostatic pressure: slope -2 rho_0 g / M, within 8 % (measured
-    3.3-4.7 % over three perturbed runs: this form also carries p_i sum_j V_j grad W_ij, which vanishes only on a perfect lattice)."""
+    3.3-4.7 % over three runs: float32, float64, 0.01 % jitter; this form also carries
+    p_i sum_j V_j grad W_ij, which vanishes only on a perfect lattice)."""
     sim = settled_column(make_scene, "mueller2003")
     assert sim.mean_slope * sim.mean_moment == pytest.approx(-2 * sim.model.rho0 * G, rel=0.08)
