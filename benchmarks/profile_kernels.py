@@ -1,6 +1,6 @@
 """Where the time of a step goes: wall time per compiled kernel, JIT warm.
 
-usage: python benchmarks/profile_kernels.py stomp [--warm 0.6] [--steps 200]
+usage: python benchmarks/profile_kernels.py stomp [--warm 0.6] [--steps 200] [--override JSON]
        python benchmarks/profile_kernels.py --block 16
 
 Wraps every kernel the solver calls (the module-level functions used by
@@ -14,6 +14,7 @@ same steps so the overhead is visible.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections import defaultdict
@@ -21,6 +22,7 @@ from pathlib import Path
 
 import snowsim
 import snowsim.physics.neighbours_grid as ng
+import snowsim.physics.pressure_implicit_euler as pie
 import snowsim.physics.viscosity_herschel_bulkley as hb
 import snowsim.simulation as simmod
 
@@ -55,6 +57,7 @@ def main():
     ap.add_argument("--block", type=int, help="profile an n^3 snow block instead of a scene")
     ap.add_argument("--warm", type=float, default=0.3)
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--override", type=json.loads, default=None, help="scene keys to merge (JSON)")
     a = ap.parse_args()
     if a.block:
         sys.path.insert(0, str(Path(__file__).parent))
@@ -64,14 +67,14 @@ def main():
         for _ in range(20):
             sim.step()
     else:
-        sim = snowsim.Simulation(snowsim.load_scene(a.scene or "stomp"))
+        sim = snowsim.Simulation(snowsim.load_scene(a.scene or "stomp", a.override))
         sim.advance(a.warm)
     t = time.perf_counter()
     for _ in range(a.steps):
         sim.step()
     plain = (time.perf_counter() - t) / a.steps
     totals, counts = defaultdict(float), defaultdict(int)
-    originals = _instrument([simmod, hb, ng, simmod.integ], totals, counts)
+    originals = _instrument([simmod, hb, ng, pie, simmod.integ], totals, counts)
     t = time.perf_counter()
     for _ in range(a.steps):
         sim.step()

@@ -12,11 +12,19 @@ from snowsim.physics.sph_kernels_mueller2003 import poly6_coef
 S = 0.01
 
 
-def plate_scene(make_scene, T, q=5e7, q_plate=2.5e8, lift=0.1, ramp=0.05):
+SOLVERS = {
+    "explicit": {},
+    # backward-Euler pressure and contacts (the paper scenes' setting): 2 ms steps instead of 0.4 ms
+    "implicit": {"pressure_solver": "implicit", "contact_solver": "implicit", "dt_max": 0.005},
+}
+
+
+def plate_scene(make_scene, T, q=5e7, q_plate=2.5e8, lift=0.1, ramp=0.05, solver="explicit"):
     """A 6 x 6 x 4 block on the floor; a plate pressed 4 mm into it, held, then lifted."""
     script = [{"start": 0.0, "velocity": [0, 0, -0.04]}, {"start": 0.15, "velocity": [0, 0, 0]},
               {"start": 0.2, "velocity": [0, 0, lift], "ramp": ramp}]
     return make_scene({
+        "simulation": SOLVERS[solver],
         "domain": {"min": [0, 0, 0], "max": [0.1, 0.1, 0.2]},
         "snow": {"temperature": T, "sintering": q},
         "heat": {"enabled": False},
@@ -48,15 +56,18 @@ def attached_fraction(sc, t_lift):
 
 @pytest.mark.parametrize("T,q,lo,hi", [(-1.0, 5e7, 0.9, 1.0), (-20.0, 5e7, 0.0, 0.1), (-1.0, 0.0, 0.0, 0.0)],
                          ids=["warm-sticks", "cold-falls-off", "no-sintering"])
-def test_plate_lift(make_scene, T, q, lo, hi):
-    frac, n = attached_fraction(plate_scene(make_scene, T, q=q, q_plate=5 * q), 0.35)
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_plate_lift(make_scene, T, q, lo, hi, solver):
+    frac, n = attached_fraction(plate_scene(make_scene, T, q=q, q_plate=5 * q, solver=solver), 0.35)
     assert n >= 25  # a real contact layer formed under the plate
     assert lo <= frac <= hi
 
 
-def test_hard_jerk_tears_warm_snow_off(make_scene):
-    """The same warm contact, lifted at once at 1 m/s (about 3000 m/s^2 in one step): most tears off."""
-    frac, _ = attached_fraction(plate_scene(make_scene, -1.0, lift=1.0, ramp=0.0), 0.06)
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_hard_jerk_tears_warm_snow_off(make_scene, solver):
+    """The same warm contact, lifted at once at 1 m/s (about 3000 m/s^2 in one 0.4 ms step, 500 m/s^2
+    in one 2 ms step): most tears off."""
+    frac, _ = attached_fraction(plate_scene(make_scene, -1.0, lift=1.0, ramp=0.0, solver=solver), 0.06)
     assert frac < 0.5
 
 

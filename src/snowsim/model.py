@@ -132,6 +132,13 @@ class Model:
     viscous_factor: float
     duration: float
     fps: float
+    implicit_pressure: bool = False
+    pressure_tolerance: float = 1e-4
+    pressure_min_iterations: int = 1
+    pressure_max_iterations: int = 100
+    implicit_contact: bool = False
+    eta_updates: int = 0
+    implicit_courant: float = 2.0
     heat_enabled: bool = False
     heat_radius: float = 0.0
     heat_lap_coef: float = 0.0
@@ -301,6 +308,14 @@ def build(scene: Scene) -> tuple[Model, State]:
         force_factor=sim["force_factor"],
         contact_factor=sim["contact_factor"],
         viscous_factor=sim["viscous_factor"],
+        implicit_pressure=sim["pressure_solver"] == "implicit",
+        pressure_tolerance=sim["pressure_tolerance"],
+        pressure_min_iterations=sim["pressure_min_iterations"],
+        pressure_max_iterations=sim["pressure_max_iterations"],
+        implicit_contact=sim["contact_solver"] == "implicit",
+        implicit_courant=sim["implicit_courant"],
+        eta_updates=(visc["eta_updates"] if visc["eta_updates"] >= 0
+                     else (8 if sim["pressure_solver"] == "implicit" else 0)),
         duration=sim["duration"],
         fps=sim["fps"],
         heat_enabled=heat["enabled"],

@@ -102,6 +102,7 @@ class RigidBodies:
         self._entry = [None] * self.n
         self.force = np.zeros((self.n, 3))
         self.torque = np.zeros((self.n, 3))
+        self.D6 = None  # per-body 6x6 contact damping of the implicit contacts (accumulate), or None
         R = self.rotations()
         for b in range(self.n):
             self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ np.asarray(omega[b], dtype=np.float64)
@@ -134,9 +135,16 @@ class RigidBodies:
         v0, w0 = self._entry[b]
         return (1 - a) * v0 + a * np.asarray(v), (1 - a) * w0 + a * np.asarray(w)
 
-    def accumulate(self, x, body, f):
-        """Net force and torque about X of the particle forces f [N], (n, 3), per body."""
+    def accumulate(self, x, body, f, damp=None):
+        """Net force and torque about X of the particle forces f [N], (n, 3), per body.
+
+        damp: optional per-particle 3x3 damping (xx, xy, xz, yy, yz, zz) [N s/m], shape (n, 6), of
+        the implicitly integrated contacts (``contact_implicit_bell2005.implicit_contact_reaction``):
+        summed into each body's 6x6 ``D6 = sum_i J_i^T D_i J_i`` (J_i maps the body's (V, omega)
+        to the particle's velocity V + omega x r_i) for ``advance``.
+        """
         sel = body >= 0
+        self.D6 = None
         if not sel.any():
             self.force[:] = 0
             self.torque[:] = 0
@@ -148,6 +156,24 @@ class RigidBodies:
         for c in range(3):
             self.force[:, c] = np.bincount(b, weights=fs[:, c], minlength=self.n)
             self.torque[:, c] = np.bincount(b, weights=tq[:, c], minlength=self.n)
+        if damp is not None:
+            d = damp[sel].astype(np.float64)
+            D = np.empty((d.shape[0], 3, 3))
+            D[:, 0, 0], D[:, 0, 1], D[:, 0, 2] = d[:, 0], d[:, 1], d[:, 2]
+            D[:, 1, 0], D[:, 1, 1], D[:, 1, 2] = d[:, 1], d[:, 3], d[:, 4]
+            D[:, 2, 0], D[:, 2, 1], D[:, 2, 2] = d[:, 2], d[:, 4], d[:, 5]
+            # J_i^T D J_i with J_i = [I, -[r]x]: blocks D, -D [r]x, [r]x D, -[r]x D [r]x
+            X = np.zeros((d.shape[0], 3, 3))  # [r]x
+            X[:, 0, 1], X[:, 0, 2], X[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+            X[:, 1, 0], X[:, 2, 0], X[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+            DX = D @ X
+            per = np.empty((d.shape[0], 6, 6))
+            per[:, :3, :3] = D
+            per[:, :3, 3:] = -DX
+            per[:, 3:, :3] = -np.transpose(DX, (0, 2, 1))
+            per[:, 3:, 3:] = -X @ DX
+            self.D6 = np.zeros((self.n, 6, 6))
+            np.add.at(self.D6, b, per)
 
     def advance(self, dt: float, t: float, gravity):
         """Integrate every body over [t, t + dt]."""
@@ -156,7 +182,18 @@ class RigidBodies:
         for b in range(self.n):
             k = self.phase(b, t + dt)
             w_now = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]
-            if k is None:
+            if k is None and self.D6 is not None:
+                # linearly implicit in the contacts: (M6 + dt D6) (dV, dw) = dt (F + M g, torque)
+                I_w = R[b] @ self.I_body[b] @ R[b].T
+                M6 = np.zeros((6, 6))
+                M6[:3, :3] = self.M[b] * np.eye(3)
+                M6[3:, 3:] = I_w
+                rhs = dt * np.concatenate([self.force[b] + self.M[b] * g, self.torque[b]])
+                dV = np.linalg.solve(M6 + dt * self.D6[b], rhs)
+                self.V[b] += dV[:3]
+                w = w_now + dV[3:]
+                self.L[b] = I_w @ w
+            elif k is None:
                 self.V[b] += dt * (self.force[b] / self.M[b] + g)
                 self.L[b] += dt * self.torque[b]
                 w = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]

@@ -114,6 +114,20 @@ SIMULATION = Section(
         # binds first in both paper scenes (docs/performance.md: 1.29x fewer steps, metrics within the
         # spread of a half-step run)
         "contact_factor": Field("float", 0.5, "Contact limit: dt <= contact_factor * sqrt(m / k_r) of the wall springs.", "", lo=0.0, hi=1.0, lo_open=True),
+        # time integration of the pressure (same equation of state): "explicit" (symplectic Euler, dt bound
+        # by the sound speed) or "implicit" (backward Euler, pressure_implicit_euler; dt bound by |v| only)
+        "pressure_solver": Field("choice", "explicit", "'explicit': pressure from the start-of-step density, dt <= cfl * h / (c + |v|max); 'implicit': backward Euler (relaxed Jacobi), dt <= cfl * spacing / |v|max.", choices=("explicit", "implicit")),
+        # implicit pressure: acoustic Courant number, dt <= implicit_courant * h / c (the Jacobi sweeps grow as
+        # (c dt / h)^2 and the yield stress acts as with small steps up to about 2: docs/performance.md)
+        "implicit_courant": Field("float", 2.0, "Implicit pressure: dt <= implicit_courant * h / c, c = sqrt(stiffness) (explicit pressure: cfl applies to c instead).", "", lo=0.0, hi=100.0, lo_open=True),
+        # implicit pressure: stop when the mean |density residual| of the compressed particles is below this times rho_0
+        "pressure_tolerance": Field("float", 1e-4, "Implicit pressure: stop when the mean density residual (compressed particles) is below this fraction of rho_0.", "", lo=1e-8, hi=0.1),
+        # implicit pressure: bounds of the Jacobi sweeps per step
+        "pressure_min_iterations": Field("int", 1, "Implicit pressure: fewest Jacobi sweeps per step.", "", lo=1, hi=1000),
+        "pressure_max_iterations": Field("int", 100, "Implicit pressure: most Jacobi sweeps per step (an unconverged step is counted in the summary).", "", lo=1, hi=100000),
+        # time integration of the Bell-2005 contact springs: "explicit" (dt bound by contact_factor) or
+        # "implicit" (per-particle linearised backward Euler, contact_implicit_bell2005; no contact limit)
+        "contact_solver": Field("choice", "explicit", "'explicit': dt <= contact_factor * sqrt(m / k_r); 'implicit': each snow particle's contacts linearised backward Euler, no contact limit.", choices=("explicit", "implicit")),
         # viscous limit (explicit viscosity only): dt <= viscous_factor * rho0 h^2 / eta_max
         "viscous_factor": Field("float", 0.1, "Explicit-viscosity limit: dt <= viscous_factor * rho0 * h^2 / eta_max (unused with implicit viscosity).", "", lo=0.0, hi=1.0, lo_open=True),
         # gravitational acceleration [m/s^2]
@@ -175,6 +189,8 @@ VISCOSITY = Section(
         "max_iterations": Field("int", 200, "Iteration cap of the implicit viscosity solve.", "", lo=1, hi=100000),
         # start the implicit solve from the last step's viscous velocity change (same tolerance, 2-3x
         # fewer iterations and a more exact solve; false = start from v*, the pre-0.2 behaviour)
+        # fixed-point updates of eta from the new velocity per step (-1: 8 with the implicit pressure, else 0)
+        "eta_updates": Field("int", -1, "Implicit viscosity: most updates per step of eta from the solved velocity, each followed by more CG iterations, until the velocity is consistent with its own eta (-1: automatic, 8 with simulation.pressure_solver = 'implicit', whose larger steps need it for the yield stress to act as with small steps, else 0: eta from the start of the step).", "", lo=-1, hi=1000),
         "warm_start": Field("bool", True, "Start the implicit viscosity solve from the previous step's viscous velocity change (the tolerance stays relative to the residual at v*, so the solve is more exact and needs 2-10x fewer iterations; false starts from v*, see docs/performance.md)."),
     },
 )

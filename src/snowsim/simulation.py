@@ -3,15 +3,22 @@
 Step (paper §2.6, symplectic Euler):
 
 1. sort particles into neighbour-grid cell order, build the neighbour list;
-2. density by summation (snow and object particles alike), pressure;
+2. density by summation (snow and object particles alike), pressure (explicit
+   pressure solver: from this density);
 3. heat rates, eq. (9)-(10); shear rate -> effective viscosity (yield model);
-4. acceleration = pressure + gravity + walls + sintering (8) + snow-object coupling (7)
-   (+ viscosity if explicit); the reactions on object particles are summed
-   into a force and torque per body;
-5. adaptive time step from the CFL, force, contact, heat and (explicit)
-   viscous limits;
-6. v* = v + dt a; implicit viscosity: solve for the snow's v_new (object
-   particles are fixed velocities in the solve), else v_new = v*;
+4. acceleration = pressure (explicit solver) + gravity + sintering (8) + walls
+   + snow-object coupling (7) (+ viscosity if explicit);
+5. adaptive time step from the CFL, force, contact (explicit contacts),
+   acoustic (implicit pressure), heat and (explicit) viscous limits;
+6. v* = v + dt a; then, each where chosen implicit:
+   contacts (``contact_solver = "implicit"``): each snow particle's contact
+   springs by linearised backward Euler, leaving its 3x3 contact matrix for
+   the solves below; pressure (``pressure_solver = "implicit"``): backward
+   Euler by relaxed Jacobi, its push passed through the contact matrices;
+   viscosity (implicit): backward Euler by CG, with the contact matrices in
+   its mass term and eta updated from the solved flow (object particles are
+   fixed velocities in every solve); the reactions on object particles are
+   summed into a force, torque and (implicit contacts) 6x6 damping per body;
 7. x += dt v_new, T += dt dT/dt; particles beyond a walled face are put back
    (counted); bodies are integrated and their particles placed.
 """
@@ -36,6 +43,8 @@ from .physics.viscosity_herschel_bulkley import (
     viscous_stress,
 )
 from .physics.coupling_bell2005 import coupling_forces
+from .physics.contact_implicit_bell2005 import implicit_contact_reaction, implicit_contact_velocity
+from .physics.pressure_implicit_euler import ImplicitPressure, gravity_acceleration
 from .physics.sintering_takahashi import sintering_acceleration, sintering_activity
 from .physics.heat_conduction_convection import air_temperature, heat_rate, integrate_temperature
 from .physics.walls_bell2005 import project_into_box, wall_contact_acceleration, wall_density
@@ -57,6 +66,10 @@ class StepStats:
     cg_iterations: int = 0
     cg_iterations_max: int = 0
     cg_unconverged: int = 0
+    eta_updates: int = 0
+    pressure_iterations: int = 0
+    pressure_iterations_max: int = 0
+    pressure_unconverged: int = 0
     wall_corrections: int = 0
     limiter_counts: dict | None = None
 
@@ -86,6 +99,8 @@ class Simulation:
         self.model, self.state = _model.build(scene)
         md, st = self.model, self.state
         n, dt = st.n, md.dtype
+        if md.implicit_pressure:
+            st.permuted = st.permuted + ("p",)  # the last step's pressure is the next solve's warm start
         self.grid = NeighbourGrid(md.lo, md.hi, md.h, n, dt)
         self._scratch = {name: np.empty_like(getattr(st, name)) for name in st.permuted}
         self._gradv = np.zeros((n, 9), dtype=dt)
@@ -98,8 +113,25 @@ class Simulation:
         self._grad_w_visc = np.zeros((0, 3), dtype=dt)
         self._f_body = np.zeros((n, 3), dtype=dt)
         self._implicit = ImplicitViscosity(n, dt, md.cg_tolerance, md.cg_max_iterations) if md.implicit_viscosity else None
+        self._pressure = (ImplicitPressure(n, dt, md.pressure_tolerance, md.pressure_min_iterations,
+                                           md.pressure_max_iterations) if md.implicit_pressure else None)
+        self._vmax_amax = (0.0, 0.0)
+        self._acc_c = np.zeros((n, 3), dtype=dt) if md.implicit_contact else None  # explicit contact accelerations
+        self._v0 = np.zeros((n, 3), dtype=dt) if md.implicit_contact else None  # start-of-step velocities
+        self._v_c = np.zeros((n, 3), dtype=dt) if md.implicit_contact else None  # after the contacts
+        self._damp = np.zeros((n, 6), dtype=dt) if md.implicit_contact else None  # contact damping on objects
+        self._amat = np.zeros((n, 6), dtype=dt) if md.implicit_contact else None  # contact matrices
+        self._minv = np.zeros((n, 6), dtype=dt) if md.implicit_contact else None  # contact mobility (unused
+        # without the implicit pressure, which has its own)
         self.stats = StepStats()
         self.last_limiter = ""
+
+    def _update_eta(self, gradv, eta):
+        """eta from a velocity gradient (the scene's yield model); 0 on object particles."""
+        md, st = self.model, self.state
+        md.eta_kernel(gradv, md.mu, md.flow_index, md.yield_stress, md.regularisation, md.eta_max, eta)
+        if md.has_bodies:
+            integ.zero_on_objects(eta, st.body)
 
     # ------------------------------------------------------------------
     def _reorder(self):
@@ -121,7 +153,8 @@ class Simulation:
         density_summation(st.x, st.m, nbr_start, nbr, md.h * md.h, md.poly6_coef, st.rho)
         wall_density(st.x, md.lo, md.hi, md.walled, md.h, md.spacing, md.wall_plane_coef, md.wall_edge_coef,
                      md.rho0, st.rho)
-        equation_of_state(st.rho, md.rho0, md.stiffness, md.clamp_negative, st.p)
+        if not md.implicit_pressure:
+            equation_of_state(st.rho, md.rho0, md.stiffness, md.clamp_negative, st.p)
         if self._grad_w.shape[0] < nbr.shape[0]:
             self._grad_w = np.zeros((nbr.shape[0], 3), dtype=md.dtype)
         grad_w = self._grad_w
@@ -130,16 +163,25 @@ class Simulation:
             self._grad_w_visc = np.zeros_like(grad_w)
         pair_gradients(st.x, st.m, st.rho, st.body, nbr_start, nbr, md.h, md.grad_coef, split, grad_w,
                        self._grad_w_visc)
-        pressure_gravity_acceleration(st.rho, st.p, nbr_start, nbr, grad_w, md.pressure_scale, md.gravity, st.acc)
-        wall_contact_acceleration(st.x, st.v, st.m, md.lo, md.hi, md.walled, md.radius, md.wall_k_r,
-                                  md.wall_zeta, md.wall_friction, md.wall_zeta_t, st.acc)
+        if md.implicit_pressure:
+            gravity_acceleration(md.gravity, st.acc)  # the pressure comes from the solve in step()
+        else:
+            pressure_gravity_acceleration(st.rho, st.p, nbr_start, nbr, grad_w, md.pressure_scale, md.gravity,
+                                          st.acc)
         if md.sintering_enabled:
             sintering_activity(st.T, md.sintering_cold, md.sintering_warm, st.theta)
             sintering_acceleration(st.x, st.m, st.rho, st.theta, st.q_sint, st.body, nbr_start, nbr, md.h * md.h,
                                    md.poly6_coef, md.spacing, md.sintering_reach, st.acc)
+        acc_c = st.acc
+        if md.implicit_contact:  # contacts into their own array (integrated in step()); the force limit skips them
+            self._vmax_amax = integ.max_speed_and_acceleration(st.v, st.acc)
+            acc_c = self._acc_c
+            acc_c[:] = 0.0
+        wall_contact_acceleration(st.x, st.v, st.m, md.lo, md.hi, md.walled, md.radius, md.wall_k_r,
+                                  md.wall_zeta, md.wall_friction, md.wall_zeta_t, acc_c)
         if md.has_bodies:
             coupling_forces(st.x, st.v, st.m, st.body, st.friction, nbr_start, nbr, md.radius, md.wall_k_r,
-                            md.wall_zeta, md.wall_zeta_t, st.acc, self._force_obj)
+                            md.wall_zeta, md.wall_zeta_t, acc_c, self._force_obj)
         if md.heat_enabled:
             t_air = air_temperature(md.air_temperature_curve, md.air_temperature, st.time)
             heat_rate(st.x, st.m, st.rho, st.T, st.k_cond, nbr_start, nbr, md.heat_radius, md.heat_lap_coef,
@@ -154,24 +196,28 @@ class Simulation:
                 viscous_stress(self._gradv, st.eta, self._tau)
                 stress_divergence_acceleration(st.rho, self._tau, nbr_start, nbr, grad_v, self._a_visc)
                 integ.add_into(st.acc, self._a_visc)
-        if md.has_bodies:
-            integ.object_particle_forces(st.m, st.acc, md.gravity, st.body, self._force_obj, self._f_body)
-            st.bodies.accumulate(st.x, st.body, self._f_body)
+        if not md.implicit_contact:
+            self._vmax_amax = integ.max_speed_and_acceleration(st.v, st.acc)
         return nbr_start, nbr, grad_v
 
     def _time_step(self, t_limit: float) -> tuple[float, str]:
         """Largest stable dt (and which limit set it), clipped to reach t_limit."""
         md, st = self.model, self.state
-        vmax, amax = integ.max_speed_and_acceleration(st.v, st.acc)
+        vmax, amax = self._vmax_amax
         if not (math.isfinite(vmax) and math.isfinite(amax)):
             raise SimulationError(f"non-finite velocity or acceleration at t = {st.time:.6g} s "
                                   f"(step {st.steps}): the run blew up")
         limits = {
             "dt_max": md.dt_max,
-            "cfl": md.cfl * md.h / (md.sound_speed + vmax),
             "force": md.force_factor * math.sqrt(md.h / amax) if amax > 0 else math.inf,
-            "contact": md.contact_factor * math.sqrt(md.mass / md.wall_k_r),
         }
+        if md.implicit_pressure:  # a particle moves at most cfl spacings per step; sound crosses a few h
+            limits["cfl"] = md.cfl * md.spacing / vmax if vmax > 0 else math.inf
+            limits["acoustic"] = md.implicit_courant * md.h / md.sound_speed
+        else:
+            limits["cfl"] = md.cfl * md.h / (md.sound_speed + vmax)
+        if not md.implicit_contact:
+            limits["contact"] = md.contact_factor * math.sqrt(md.mass / md.wall_k_r)
         if md.viscosity_enabled and self._implicit is None:
             limits["viscosity"] = md.viscous_factor * md.h * md.h * integ.min_ratio(st.rho, st.eta)
         if md.heat_enabled:
@@ -198,15 +244,42 @@ class Simulation:
         self._reorder()
         nbr_start, nbr, grad_v = self._forces()
         dt, limiter = self._time_step(t_limit)
+        if md.implicit_contact:
+            self._v0[:] = st.v
+        integ.kick(st.v, st.acc, dt, self._v_star)  # explicit forces (without the implicit ones below)
+        if md.implicit_contact:  # first, so that the solves below see each contact's matrix
+            minv = self._pressure.minv if self._pressure is not None else self._minv
+            implicit_contact_velocity(st.x, self._v0, self._v_star, st.m, st.body, st.friction, nbr_start, nbr,
+                                      md.radius, md.wall_k_r, md.wall_zeta, md.wall_zeta_t, md.lo, md.hi, md.walled,
+                                      md.wall_friction, self._acc_c, dt, self._v_c, self._amat, minv)
+            self._v_star, self._v_c = self._v_c, self._v_star
+        if self._pressure is not None:  # before the viscosity, as the explicit pressure (in the kick) is
+            it = self._pressure.solve(st.rho, st.m, self._v_star, st.body, nbr_start, nbr, self._grad_w, md.rho0,
+                                      md.stiffness, md.pressure_scale, md.clamp_negative, dt, st.p)
+            integ.add_into(st.acc, self._pressure.a_p)  # the full acceleration (object rows: force on the body)
+            self.stats.pressure_iterations += it
+            self.stats.pressure_iterations_max = max(self.stats.pressure_iterations_max, it)
+            self.stats.pressure_unconverged += 0 if self._pressure.last_converged else 1
         if self._implicit is not None and md.viscosity_enabled:
-            integ.kick(st.v, st.acc, dt, self._v_star)
             it = self._implicit.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_v, dt, self._v_star, st.v,
-                                      st.body, st.a_visc if md.cg_warm_start else None)
+                                      st.body, st.a_visc if md.cg_warm_start else None,
+                                      self._amat if md.implicit_contact else None, self._update_eta,
+                                      md.eta_updates)
+            self.stats.eta_updates += self._implicit.last_eta_updates
             self.stats.cg_iterations += it
             self.stats.cg_iterations_max = max(self.stats.cg_iterations_max, it)
             self.stats.cg_unconverged += 0 if self._implicit.last_converged else 1
         else:
-            integ.kick(st.v, st.acc, dt, st.v)
+            st.v[:] = self._v_star
+        if md.implicit_contact:
+            if md.has_bodies:  # the opposite of the contact forces the snow received, at its end-of-step velocity
+                implicit_contact_reaction(st.x, self._v0, st.v, st.m, st.body, st.friction, nbr_start, nbr,
+                                          md.radius, md.wall_k_r, md.wall_zeta, md.wall_zeta_t, dt, self._force_obj,
+                                          self._damp)
+            integ.add_into(st.acc, self._acc_c)
+        if md.has_bodies:
+            integ.object_particle_forces(st.m, st.acc, md.gravity, st.body, self._force_obj, self._f_body)
+            st.bodies.accumulate(st.x, st.body, self._f_body, self._damp)
         integ.drift(st.x, st.v, dt)
         project_into_box(st.x, st.v, md.lo, md.hi, md.walled, self._flags)
         self.stats.wall_corrections += int(self._flags.sum())
@@ -323,6 +396,12 @@ class Simulation:
                 "iterations_mean": s.cg_iterations / s.steps if s.steps else 0.0,
                 "iterations_max": s.cg_iterations_max,
                 "unconverged_steps": s.cg_unconverged,
+                "eta_updates_mean": s.eta_updates / s.steps if s.steps else 0.0,
+            },
+            "pressure_solver": {
+                "iterations_mean": s.pressure_iterations / s.steps if s.steps else 0.0,
+                "iterations_max": s.pressure_iterations_max,
+                "unconverged_steps": s.pressure_unconverged,
             },
             "wall_corrections": s.wall_corrections,
             "fields": field_stats(st),

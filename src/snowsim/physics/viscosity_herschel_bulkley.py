@@ -192,10 +192,12 @@ def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, diag):
+def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, diag):
     """Approximate diagonal of the implicit operator, for preconditioning:
     d_i = m_i/dt + V_i^2 sum_j (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j [kg/s]
-    (the u_i coefficient of -V_i f_i(u), averaged over the three components)."""
+    (the u_i coefficient of -V_i f_i(u), averaged over the three components);
+    with ``use_ac`` the mass term is m_i/dt times the mean diagonal of the
+    contact matrix ac[i] (see ``operator_finish``)."""
     for i in prange(m.shape[0]):
         acc = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
@@ -203,20 +205,33 @@ def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, diag):
             g2 = grad_w[k, 0] * grad_w[k, 0] + grad_w[k, 1] * grad_w[k, 1] + grad_w[k, 2] * grad_w[k, 2]
             acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]  # = (eta_i + eta_j) V_j |grad W|^2 (0 for masked snow-object pairs)
         vi = m[i] / rho[i]
-        diag[i] = m[i] / dt + vi * vi * acc * (2.0 / 3.0)
+        mass = (ac[i, 0] + ac[i, 3] + ac[i, 5]) / 3.0 if use_ac else 1.0
+        diag[i] = mass * m[i] / dt + vi * vi * acc * (2.0 / 3.0)
 
 
 @njit(parallel=True, cache=True)
-def operator_finish(m, u, a_visc, inv_dt, out):
-    """out_i = m_i (u_i / dt - a_visc_i): the implicit operator A u."""
+def operator_finish(m, u, a_visc, inv_dt, use_ac, ac, out):
+    """out_i = m_i (u_i / dt - a_visc_i): the implicit operator A u.
+
+    With ``use_ac``: out_i = m_i (C_i u_i / dt - a_visc_i), C_i the symmetric
+    3x3 matrix ac[i] = (xx, xy, xz, yy, yz, zz) of the implicit contacts
+    (``contact_implicit_bell2005``), so the contacts and the viscosity are
+    solved together; the operator stays symmetric positive definite.
+    """
     for i in prange(u.shape[0]):
-        for c in range(3):
-            out[i, c] = m[i] * (u[i, c] * inv_dt - a_visc[i, c])
+        ux, uy, uz = u[i, 0], u[i, 1], u[i, 2]
+        if use_ac:
+            ux, uy, uz = (ac[i, 0] * ux + ac[i, 1] * uy + ac[i, 2] * uz,
+                          ac[i, 1] * ux + ac[i, 3] * uy + ac[i, 4] * uz,
+                          ac[i, 2] * ux + ac[i, 4] * uy + ac[i, 5] * uz)
+        out[i, 0] = m[i] * (ux * inv_dt - a_visc[i, 0])
+        out[i, 1] = m[i] * (uy * inv_dt - a_visc[i, 1])
+        out[i, 2] = m[i] * (uz * inv_dt - a_visc[i, 2])
 
 
 @njit(parallel=True, cache=True)
-def cg_init(m, v_star, inv_dt, au, diag, body, r, z, p):
-    """r = b - A u with b = m v*/dt; z = p = r / d.  Returns (r.z, b.b/d).
+def cg_init(m, v_star, inv_dt, use_ac, ac, au, diag, body, r, z, p):
+    """r = b - A u with b = m v*/dt (m C v*/dt with ``use_ac``); z = p = r / d.  Returns (r.z, b.b/d).
 
     Rows of object particles (body >= 0) are fixed velocities, not unknowns:
     their residual is 0, so search directions never change them.
@@ -226,8 +241,14 @@ def cg_init(m, v_star, inv_dt, au, diag, body, r, z, p):
     for i in prange(r.shape[0]):
         di = diag[i]
         free = 1.0 if body[i] < 0 else 0.0
+        wx, wy, wz = v_star[i, 0], v_star[i, 1], v_star[i, 2]
+        if use_ac:
+            wx, wy, wz = (ac[i, 0] * wx + ac[i, 1] * wy + ac[i, 2] * wz,
+                          ac[i, 1] * wx + ac[i, 3] * wy + ac[i, 4] * wz,
+                          ac[i, 2] * wx + ac[i, 4] * wy + ac[i, 5] * wz)
         for c in range(3):
-            b = m[i] * v_star[i, c] * inv_dt * free
+            w = wx if c == 0 else (wy if c == 1 else wz)
+            b = m[i] * w * inv_dt * free
             ri = b - au[i, c] * free
             r[i, c] = ri
             zi = ri / di
@@ -331,14 +352,19 @@ class ImplicitViscosity:
         self.max_iter = int(max_iterations)
         self.last_iterations = 0
         self.last_converged = True
+        self.last_eta_updates = 0
+        self._no_ac = np.zeros((1, 6), dtype=dtype)
+        self._use_ac = False
+        self._ac = self._no_ac
 
     def _apply(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, out):
         velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
         viscous_stress(self.gradv, eta, self.tau)
         stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
-        operator_finish(m, u, self.a_visc, inv_dt, out)
+        operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, out)
 
-    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body, a_prev=None):
+    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body, a_prev=None, contact=None,
+              update_eta=None, eta_updates=0):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
         Rows with body >= 0 keep u = v* (object particles; viscosity does not
@@ -350,25 +376,42 @@ class ImplicitViscosity:
         overwritten with this step's (u - v*)/dt.  The result is shifted so that
         the snow's momentum equals that of v*.  Returns the iteration count;
         ``last_converged`` says whether the tolerance was met.
+
+        contact, if given, is the (n, 6) matrix C of the implicit contacts
+        (``contact_implicit_bell2005.implicit_contact_velocity``, v* then being
+        its result): the solve is then ``(m_i/dt) C_i (u_i - v*_i) - V_i f_i(u) = 0``,
+        contacts and viscosity together, and the momentum is not restored (the
+        walls take momentum).
+
+        update_eta(gradv, eta), if given with eta_updates > 0, recomputes eta in
+        place from a velocity gradient (the yield model): after the solve, eta
+        is taken from the new u and the solve continues from u, up to
+        ``eta_updates`` times, until u already satisfies the tolerance with the
+        eta of its own shear rate (Picard iteration on eta: eta consistent with
+        the end-of-step flow instead of lagged from the start of the step, which
+        a large step needs for the yield stress to act as it does with small
+        steps).  ``last_eta_updates`` counts the updates made.
         """
         inv_dt = 1.0 / dt
-        jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, self.diag)
+        self._use_ac = contact is not None
+        self._ac = contact if contact is not None else self._no_ac
+        jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.diag)
         u[:] = v_star
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-        rz, bb = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
+        rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.diag, body, self.r, self.z, self.p)
         # stop when the preconditioned residual has dropped by ``tol`` relative to the
         # residual at u = v* (the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
         if a_prev is not None and rz > target:
             warm_guess(v_star, a_prev, dt, body, u)
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-            rz_warm, _ = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
+            rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.diag, body, self.r, self.z, self.p)
             if rz_warm < rz:
                 rz = rz_warm
             else:  # the old change is no help (e.g. right after an impact): start from v* again
                 u[:] = v_star
                 self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-                rz, _ = cg_init(m, v_star, inv_dt, self.ap, self.diag, body, self.r, self.z, self.p)
+                rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.diag, body, self.r, self.z, self.p)
         it = 0
         while rz > target and it < self.max_iter:
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
@@ -380,7 +423,30 @@ class ImplicitViscosity:
             cg_direction(rz_new / rz, self.z, self.p)
             rz = rz_new
             it += 1
-        restore_momentum(m, v_star, u, body)
+        self.last_eta_updates = 0
+        for _ in range(eta_updates if update_eta is not None else 0):
+            velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
+            update_eta(self.gradv, eta)
+            self.last_eta_updates += 1
+            viscous_stress(self.gradv, eta, self.tau)
+            stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
+            operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, self.ap)
+            rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.diag, body, self.r, self.z,
+                            self.p)
+            if rz <= target:  # u is the solution for the eta of its own shear rate
+                break
+            while rz > target and it < self.max_iter:
+                self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
+                pap = dot3(self.p, self.ap)
+                if not pap > 0.0:
+                    break
+                alpha = rz / pap
+                rz_new = cg_update(alpha, self.p, self.ap, self.diag, body, u, self.r, self.z)
+                cg_direction(rz_new / rz, self.z, self.p)
+                rz = rz_new
+                it += 1
+        if not self._use_ac:
+            restore_momentum(m, v_star, u, body)
         if a_prev is not None:
             viscous_change(v_star, u, inv_dt, body, a_prev)
         self.last_iterations = it

@@ -1,0 +1,251 @@
+"""Bell-2005 contact springs (walls and snow-object pairs) integrated linearly implicitly.
+
+The contact law is that of ``walls_bell2005`` and ``coupling_bell2005``:
+normal force ``[k_r xi - k_d v_rel.n]_+`` and friction
+``-min(mu_f f_n, k_t |v_t|) v_t/|v_t|``.  Explicit (symplectic Euler) it needs
+``dt < 1.24 sqrt(m / k_r)`` per spring.  Here every snow particle i takes one
+backward-Euler step of its own contacts, linearised about the start of the
+step with the partners' velocities u_c held (a wall is at rest, an object
+particle moves with its body)::
+
+    m_i dv_i = dt [F_i + C_i dv_i + dt K_i (v_i - u + dv_i)]
+
+with F_i every explicit force on i (contacts included, ``acc``), the contact
+stiffness ``K_i = -sum_c k_r n_c n_c^T`` and damping
+``C_i = -sum_c (k_d n_c n_c^T + c_t,c (I - n_c n_c^T))`` over the contacts that
+push (f_n > 0).  Friction enters as the viscous coefficient
+``c_t = min(k_t, mu_f f_n / |v_t|)``: k_t in the sticking (viscous) regime,
+the secant of the Coulomb law when sliding -- the same force at the start of
+the step, and implicitly it can slow a sliding particle to rest but never
+reverse it.  So::
+
+    (I + dt/m_i sum_c [(k_d + dt k_r) N_c + c_t,c T_c]) dv_i
+        = dt acc_i - dt^2 k_r/m_i sum_c N_c (v_i - u_c)
+
+a symmetric positive definite 3x3 system per particle (solved in closed form).
+A single spring against a wall is then stable for any dt (the usual backward-
+Euler damping of the contact oscillation).  The pair force the snow particle
+actually receives, ``F_c + C_c dv_i + dt K_c (v_i - u_c + dv_i)``, is what
+``implicit_contact_reaction`` puts, with the opposite sign, on the object
+particle, so momentum is exchanged exactly as between the pair.
+"""
+
+import math
+
+from numba import njit, prange
+
+
+@njit(inline="always", cache=True)
+def _contact_terms(nx, ny, nz, vn, fn, vt, mu, kd, kt, k_r, dt, mi):
+    """One pushing contact's terms: A (xx, xy, xz, yy, yz, zz) and b increments."""
+    cn = dt * (kd + dt * k_r) / mi
+    ct = kt
+    if vt > 0.0 and kt * vt > mu * fn:
+        ct = mu * fn / vt
+    ct = dt * ct / mi
+    s = dt * dt * k_r / mi * vn
+    return (cn * nx * nx + ct * (1.0 - nx * nx), (cn - ct) * nx * ny, (cn - ct) * nx * nz,
+            cn * ny * ny + ct * (1.0 - ny * ny), (cn - ct) * ny * nz, cn * nz * nz + ct * (1.0 - nz * nz),
+            -s * nx, -s * ny, -s * nz)
+
+
+@njit(parallel=True, cache=True)
+def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, lo, hi,
+                              walled, wall_friction, acc_c, dt, v_out, amat, minv):
+    """v_out[i] = v_i + dv_i for snow particles (see the module docstring), v_out[i] = v_other_i for objects [m/s].
+
+    v: velocities at the start of the step (the contacts are linearised about them); v_other: the
+    velocities after every other force of the step (so dt acc_i = v_other_i - v_i + dt acc_c_i);
+    acc_c: the explicit contact accelerations at the start of the step [m/s^2].
+    amat: each particle's matrix A_i, (xx, xy, xz, yy, yz, zz), shape (n, 6) (identity without
+    contacts and for object particles), for the implicit viscosity solve, which adds it to its mass term.
+    minv: the inverse of each particle's matrix, shape (n, 6) (identity
+    without contacts and for object particles): a later velocity change dv' of particle i (the
+    pressure's) passes the contacts as A_i^-1 dv' (``pressure_implicit_euler``).
+    """
+    for i in prange(x.shape[0]):
+        if body[i] >= 0:
+            v_out[i, 0] = v_other[i, 0]
+            v_out[i, 1] = v_other[i, 1]
+            v_out[i, 2] = v_other[i, 2]
+            for c in range(6):
+                e = 1.0 if c == 0 or c == 3 or c == 5 else 0.0
+                minv[i, c] = e
+                amat[i, c] = e
+            continue
+        mi = m[i]
+        a0, a1, a2, a3, a4, a5 = 1.0, 0.0, 0.0, 1.0, 0.0, 1.0
+        b0 = v_other[i, 0] - v[i, 0] + dt * acc_c[i, 0]
+        b1 = v_other[i, 1] - v[i, 1] + dt * acc_c[i, 1]
+        b2 = v_other[i, 2] - v[i, 2] + dt * acc_c[i, 2]
+        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
+        # walls (at rest)
+        kdw = 2.0 * zeta * math.sqrt(k_r * mi)
+        ktw = 2.0 * zeta_t * math.sqrt(k_r * mi)
+        for face in range(6):
+            if walled[face] == 0:
+                continue
+            a = face // 2
+            if face % 2 == 0:
+                sign = 1.0
+                d = x[i, a] - lo[a]
+            else:
+                sign = -1.0
+                d = hi[a] - x[i, a]
+            ov = radius - d
+            if ov <= 0.0:
+                continue
+            nx = sign if a == 0 else 0.0
+            ny = sign if a == 1 else 0.0
+            nz = sign if a == 2 else 0.0
+            vn = vx * nx + vy * ny + vz * nz
+            fn = k_r * ov - kdw * vn
+            if fn <= 0.0:
+                continue
+            tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+            vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+            e = _contact_terms(nx, ny, nz, vn, fn, vt, wall_friction, kdw, ktw, k_r, dt, mi)
+            a0 += e[0]
+            a1 += e[1]
+            a2 += e[2]
+            a3 += e[3]
+            a4 += e[4]
+            a5 += e[5]
+            b0 += e[6]
+            b1 += e[7]
+            b2 += e[8]
+        # object particles (moving with their body)
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            if body[j] < 0:
+                continue
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            ov = 2.0 * radius - r
+            if ov <= 0.0 or r <= 0.0:
+                continue
+            nx, ny, nz = dx / r, dy / r, dz / r
+            wx, wy, wz = vx - v[j, 0], vy - v[j, 1], vz - v[j, 2]
+            vn = wx * nx + wy * ny + wz * nz
+            root = math.sqrt(k_r * 0.5 * (mi + m[j]))
+            kd = 2.0 * zeta * root
+            fn = k_r * ov - kd * vn
+            if fn <= 0.0:
+                continue
+            tx, ty, tz = wx - vn * nx, wy - vn * ny, wz - vn * nz
+            vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+            e = _contact_terms(nx, ny, nz, vn, fn, vt, max(friction[i], friction[j]), kd, 2.0 * zeta_t * root, k_r, dt, mi)
+            a0 += e[0]
+            a1 += e[1]
+            a2 += e[2]
+            a3 += e[3]
+            a4 += e[4]
+            a5 += e[5]
+            b0 += e[6]
+            b1 += e[7]
+            b2 += e[8]
+        # solve the symmetric 3x3 system A dv = b (cofactors)
+        c00 = a3 * a5 - a4 * a4
+        c01 = a2 * a4 - a1 * a5
+        c02 = a1 * a4 - a2 * a3
+        c11 = a0 * a5 - a2 * a2
+        c12 = a1 * a2 - a0 * a4
+        c22 = a0 * a3 - a1 * a1
+        inv_det = 1.0 / (a0 * c00 + a1 * c01 + a2 * c02)
+        v_out[i, 0] = vx + inv_det * (c00 * b0 + c01 * b1 + c02 * b2)
+        v_out[i, 1] = vy + inv_det * (c01 * b0 + c11 * b1 + c12 * b2)
+        v_out[i, 2] = vz + inv_det * (c02 * b0 + c12 * b1 + c22 * b2)
+        amat[i, 0] = a0
+        amat[i, 1] = a1
+        amat[i, 2] = a2
+        amat[i, 3] = a3
+        amat[i, 4] = a4
+        amat[i, 5] = a5
+        minv[i, 0] = inv_det * c00
+        minv[i, 1] = inv_det * c01
+        minv[i, 2] = inv_det * c02
+        minv[i, 3] = inv_det * c11
+        minv[i, 4] = inv_det * c12
+        minv[i, 5] = inv_det * c22
+
+
+@njit(parallel=True, cache=True)
+def implicit_contact_reaction(x, v, v_new, m, body, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, dt,
+                              force_obj, damp):
+    """force_obj[i] -= the implicit part of the pair forces on object particle i [N].
+
+    v: velocities at the start of the step; v_new: the snow's velocities from
+    ``implicit_contact_velocity`` (dv_j = v_new_j - v_j).  For each pushing
+    pair the snow particle j received ``C_c dv_j + dt K_c (v_j - v_i + dv_j)``
+    on top of the explicit pair force already in force_obj (coupling_forces);
+    the object particle i gets the opposite.
+
+    damp[i] (object particles; xx, xy, xz, yy, yz, zz) [N s/m] is
+    ``sum_c (k_d + dt k_r) N_c + c_t,c T_c``: how much more the pair forces
+    resist when the object particle's own velocity changes by dv in the step
+    (``-damp dv``), for the body's implicit update (``RigidBodies.advance``).
+    Snow rows of damp are not touched.
+    """
+    for i in prange(x.shape[0]):
+        if body[i] < 0:
+            continue
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        d0, d1, d2, d3, d4, d5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            if body[j] >= 0:
+                continue
+            dx = x[j, 0] - xi  # normal from the object particle to the snow particle
+            dy = x[j, 1] - yi
+            dz = x[j, 2] - zi
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            ov = 2.0 * radius - r
+            if ov <= 0.0 or r <= 0.0:
+                continue
+            nx, ny, nz = dx / r, dy / r, dz / r
+            wx, wy, wz = v[j, 0] - v[i, 0], v[j, 1] - v[i, 1], v[j, 2] - v[i, 2]
+            vn = wx * nx + wy * ny + wz * nz
+            root = math.sqrt(k_r * 0.5 * (m[i] + m[j]))
+            kd = 2.0 * zeta * root
+            kt = 2.0 * zeta_t * root
+            fn = k_r * ov - kd * vn
+            if fn <= 0.0:
+                continue
+            tx, ty, tz = wx - vn * nx, wy - vn * ny, wz - vn * nz
+            vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+            mu = max(friction[i], friction[j])
+            ct = kt
+            if vt > 0.0 and kt * vt > mu * fn:
+                ct = mu * fn / vt
+            ux, uy, uz = v_new[j, 0] - v[j, 0], v_new[j, 1] - v[j, 1], v_new[j, 2] - v[j, 2]
+            un = ux * nx + uy * ny + uz * nz
+            # the snow particle's extra force: -(kd + dt k_r) N du - dt k_r N w - ct T du
+            sn = -(kd + dt * k_r) * un - dt * k_r * vn
+            ex = sn * nx - ct * (ux - un * nx)
+            ey = sn * ny - ct * (uy - un * ny)
+            ez = sn * nz - ct * (uz - un * nz)
+            fx -= ex
+            fy -= ey
+            fz -= ez
+            cn = kd + dt * k_r
+            d0 += cn * nx * nx + ct * (1.0 - nx * nx)
+            d1 += (cn - ct) * nx * ny
+            d2 += (cn - ct) * nx * nz
+            d3 += cn * ny * ny + ct * (1.0 - ny * ny)
+            d4 += (cn - ct) * ny * nz
+            d5 += cn * nz * nz + ct * (1.0 - nz * nz)
+        damp[i, 0] = d0
+        damp[i, 1] = d1
+        damp[i, 2] = d2
+        damp[i, 3] = d3
+        damp[i, 4] = d4
+        damp[i, 5] = d5
+        force_obj[i, 0] += fx
+        force_obj[i, 1] += fy
+        force_obj[i, 2] += fz

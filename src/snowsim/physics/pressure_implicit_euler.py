@@ -1,0 +1,228 @@
+"""Müller-2003 pressure integrated implicitly (backward Euler), solved by relaxed Jacobi.
+
+The model is the one of ``pressure_mueller2003`` -- equation of state
+``p_i = k (rho_i - rho_0)`` (clamped at 0 by default) and the pressure
+acceleration ``a_i = -(scale / rho_i) sum_j (p_i + p_j)/2 V_j grad W_ij`` --
+but the pressure is taken at the end of the step instead of the start, so the
+time step is no longer bound by the sound speed sqrt(k) (the explicit CFL
+limit ``dt <= cfl h / (c + |v|)``).  With v* the velocity after every other
+force, the end-of-step velocity is ``v_i = v*_i + dt a_i(p)`` (snow only:
+object particles move with their body) and the end-of-step density follows
+from the SPH continuity equation ``D rho_i / Dt = rho_i sum_j (v_i - v_j) .
+V_j grad W_ij``::
+
+    rho_i(p) = rho_i + dt rho_i sum_j (v*_i - v*_j) . V_j grad W_ij
+                     + dt^2 rho_i sum_j (a_i(p) - a_j(p)) . V_j grad W_ij
+
+The pressure solves ``p_i / k = rho_i(p) - rho_0`` (with p_i >= 0 when
+negative pressure is clamped).  The residual
+``r_i = rho_i(p) - rho_0 - p_i / k`` [kg/m^3] is driven to zero by relaxed
+(projected) Jacobi as in IISPH (Ihmsen, Cornelis, Solenthaler, Horvath,
+Teschner 2014, eq. 10-13): ``p_i <- max(0, p_i + omega r_i / d_i)`` with the
+diagonal ``d_i = -dr_i/dp_i``::
+
+    d_i = 1/k + dt^2 scale/2 ( mu_i |sum_j V_j grad W_ij|^2
+                              + m_i sum_j mu_j |V_j grad W_ij|^2 / m_j )
+
+(mu_i = 1 for snow, 0 for object particles, whose velocity the pressure does
+not change).  As k -> infinity this is IISPH's incompressibility solve; as
+dt -> 0 one iteration gives the explicit equation of state at the predicted
+density, i.e. the explicit scheme.  The wall ghost density (``walls_bell2005.
+wall_density``) is part of rho_i and held fixed over the step; the walls push
+through their contact springs as in the explicit scheme.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from . import FASTMATH
+from .pressure_mueller2003 import pressure_gravity_acceleration
+
+ZERO3 = np.zeros(3)
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def pressure_system(rho, m, v, body, minv, nbr_start, nbr, grad_w, rho0, dt, scale, inv_k, source, diag):
+    """source[i] = rho_i + dt rho_i sum_j (v_i - v_j) . grad_w_ij - rho_0 [kg/m^3]; diag[i] = d_i [kg/(m^3 Pa)].
+
+    grad_w[k] = V_j grad W_ij of pair k = (i, j); v is the velocity after every force but pressure;
+    minv: per-particle contact mobility (symmetric 3x3 as xx, xy, xz, yy, yz, zz), see ``solve``.
+    """
+    half = 0.5 * scale * dt * dt
+    for i in prange(rho.shape[0]):
+        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
+        div = 0.0
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        s2 = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            wx, wy, wz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]
+            div += (vx - v[j, 0]) * wx + (vy - v[j, 1]) * wy + (vz - v[j, 2]) * wz
+            gx += wx
+            gy += wy
+            gz += wz
+            if body[j] < 0:
+                s2 += _quad(minv, j, wx, wy, wz) / m[j]
+        gg = _quad(minv, i, gx, gy, gz) if body[i] < 0 else 0.0
+        source[i] = rho[i] * (1.0 + dt * div) - rho0
+        diag[i] = inv_k + half * (gg + m[i] * s2)
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def pressure_jacobi_sweep(rho, p, a_p, body, nbr_start, nbr, grad_w, source, diag, dt, inv_k, omega, clamp,
+                          p_new):
+    """One relaxed Jacobi sweep; returns (sum of |r_i| over active particles, active count).
+
+    a_p: the velocity change per dt that p causes, M_i a_i(p) (``effective_acceleration``), 0 on
+    object particles.
+    r_i = source_i + dt^2 rho_i sum_j (a_i - a_j) . grad_w_ij - p_i / k; p_new_i = p_i + omega r_i / d_i,
+    clamped at 0 when ``clamp``.  A particle is active unless it is clamped at p = 0 with r_i <= 0
+    (it is expanding: no tension to find there).
+    """
+    dt2 = dt * dt
+    err = 0.0
+    count = 0
+    for i in prange(rho.shape[0]):
+        ax, ay, az = a_p[i, 0], a_p[i, 1], a_p[i, 2]
+        d = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            d += (ax - a_p[j, 0]) * grad_w[k, 0] + (ay - a_p[j, 1]) * grad_w[k, 1] + (az - a_p[j, 2]) * grad_w[k, 2]
+        r = source[i] + dt2 * rho[i] * d - p[i] * inv_k
+        pn = p[i] + omega * r / diag[i]
+        active = 1
+        if clamp and pn <= 0.0:
+            pn = 0.0
+            if r <= 0.0:
+                active = 0
+        p_new[i] = pn
+        if active == 1:
+            err += abs(r)
+            count += 1
+    return err, count
+
+
+@njit(inline="always", cache=True)
+def _quad(minv, i, x, y, z):
+    """w . M_i w for the symmetric 3x3 M_i stored as minv[i] = (xx, xy, xz, yy, yz, zz)."""
+    return (minv[i, 0] * x * x + minv[i, 3] * y * y + minv[i, 5] * z * z
+            + 2.0 * (minv[i, 1] * x * y + minv[i, 2] * x * z + minv[i, 4] * y * z))
+
+
+@njit(parallel=True, cache=True)
+def effective_acceleration(a, minv, body, out):
+    """out[i] = M_i a_i for snow particles, 0 for object particles (whose velocity the body sets)."""
+    for i in prange(a.shape[0]):
+        if body[i] >= 0:
+            out[i, 0] = 0.0
+            out[i, 1] = 0.0
+            out[i, 2] = 0.0
+        else:
+            ax, ay, az = a[i, 0], a[i, 1], a[i, 2]
+            out[i, 0] = minv[i, 0] * ax + minv[i, 1] * ay + minv[i, 2] * az
+            out[i, 1] = minv[i, 1] * ax + minv[i, 3] * ay + minv[i, 4] * az
+            out[i, 2] = minv[i, 2] * ax + minv[i, 4] * ay + minv[i, 5] * az
+
+
+@njit(parallel=True, cache=True)
+def identity_rows(minv):
+    """minv[i] = the 3x3 identity (xx, xy, xz, yy, yz, zz)."""
+    for i in prange(minv.shape[0]):
+        minv[i, 0] = 1.0
+        minv[i, 1] = 0.0
+        minv[i, 2] = 0.0
+        minv[i, 3] = 1.0
+        minv[i, 4] = 0.0
+        minv[i, 5] = 1.0
+
+
+@njit(parallel=True, cache=True)
+def clamp_start(p, clamp):
+    """p[i] = max(p[i], 0) when clamp (the warm-start guess must be admissible)."""
+    if clamp:
+        for i in prange(p.shape[0]):
+            if p[i] < 0.0:
+                p[i] = 0.0
+
+
+class ImplicitPressure:
+    """Buffers and iteration control of the backward-Euler pressure solve.
+
+    tolerance: mean |r_i| over active particles relative to rho_0 at which the
+    solve stops; min_iterations, max_iterations: bounds of the Jacobi sweeps.
+    """
+
+    OMEGA = 0.5
+    """Jacobi relaxation (IISPH's value)."""
+
+    def __init__(self, n, dtype, tolerance, min_iterations, max_iterations):
+        self.source = np.zeros(n, dtype=dtype)
+        self.diag = np.zeros(n, dtype=dtype)
+        self.p_new = np.zeros(n, dtype=dtype)
+        self.a_p = np.zeros((n, 3), dtype=dtype)
+        self.a_eff = np.zeros((n, 3), dtype=dtype)
+        self.minv = np.zeros((n, 6), dtype=dtype)
+        identity_rows(self.minv)
+        self.tol = float(tolerance)
+        self.min_iter = int(min_iterations)
+        self.max_iter = int(max_iterations)
+        self.last_iterations = 0
+        self.last_error = 0.0
+        self.last_converged = True
+
+    def solve(self, rho, m, v, body, nbr_start, nbr, grad_w, rho0, stiffness, scale, clamp, dt, p):
+        """Solve for the end-of-step pressure p [Pa] (in place; its contents are the warm start).
+
+        ``self.minv`` is each particle's contact mobility M_i (identity unless
+        ``contact_implicit_bell2005.implicit_contact_velocity`` wrote it this
+        step): the pressure changes a snow particle's velocity by dt M_i a_i, so
+        that it cannot push a particle through a wall or a body faster than the
+        (implicit) contact springs allow.  On return ``self.a_p`` holds the
+        pressure acceleration of p on every particle (object particles included,
+        for the force on their body) and v (snow rows) has had dt M_i a_p added.
+        Returns the number of sweeps.
+        """
+        inv_k = 1.0 / stiffness
+        pressure_system(rho, m, v, body, self.minv, nbr_start, nbr, grad_w, rho0, dt, scale, inv_k, self.source,
+                        self.diag)
+        clamp_start(p, clamp)
+        target = self.tol * rho0
+        it = 0
+        err = np.inf
+        while it < self.max_iter:
+            pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, self.a_p)
+            effective_acceleration(self.a_p, self.minv, body, self.a_eff)
+            err_sum, count = pressure_jacobi_sweep(rho, p, self.a_eff, body, nbr_start, nbr, grad_w, self.source,
+                                                   self.diag, dt, inv_k, self.OMEGA, clamp, self.p_new)
+            p[:] = self.p_new
+            it += 1
+            err = err_sum / count if count > 0 else 0.0
+            if it >= self.min_iter and err <= target:
+                break
+        self.last_iterations = it
+        self.last_error = err / rho0
+        self.last_converged = bool(err <= target)
+        pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, self.a_p)
+        effective_acceleration(self.a_p, self.minv, body, self.a_eff)
+        integ_add(v, self.a_eff, dt)
+        return it
+
+
+@njit(parallel=True, cache=True)
+def integ_add(v, a, dt):
+    """v += dt a for (n, 3) arrays."""
+    for i in prange(v.shape[0]):
+        v[i, 0] += dt * a[i, 0]
+        v[i, 1] += dt * a[i, 1]
+        v[i, 2] += dt * a[i, 2]
+
+
+@njit(parallel=True, cache=True)
+def gravity_acceleration(gravity, acc):
+    """acc[i] = g for every particle (overwrites acc) [m/s^2]."""
+    for i in prange(acc.shape[0]):
+        acc[i, 0] = gravity[0]
+        acc[i, 1] = gravity[1]
+        acc[i, 2] = gravity[2]

@@ -1,0 +1,272 @@
+"""Implicit integration: Bell-2005 contacts (contact_implicit_bell2005), the backward-Euler
+pressure (pressure_implicit_euler), the bodies' implicit contact damping and eta updates.
+
+The contact tests run the kernels directly on a few particles; the pressure tests check the
+solve against its own equation computed independently in NumPy, and the column test checks
+hydrostatics (dp/dz = -rho_0 g) at a step 5x the explicit CFL limit.
+"""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import snowsim
+from snowsim.physics.contact_implicit_bell2005 import implicit_contact_reaction, implicit_contact_velocity
+from snowsim.physics.coupling_bell2005 import coupling_forces
+from snowsim.physics.neighbours_grid import NeighbourGrid
+from snowsim.physics.pressure_implicit_euler import ImplicitPressure
+from snowsim.physics.pressure_mueller2003 import density_summation
+from snowsim.physics.sph_kernels_mueller2003 import pair_gradients, poly6_coef, spiky_grad_coef
+from snowsim.physics.walls_bell2005 import wall_contact_acceleration
+from snowsim.rigid_bodies import RigidBodies
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_settling import gradient_moment, interior  # noqa: E402
+
+M = 4e-4  # kg, a snow particle of 1 cm at 400 kg/m^3
+K_R = 400.0  # N/m, the default wall spring (4e4 Pa x 1 cm)
+R = 0.005  # m, contact radius
+G = 9.81
+FLOOR = dict(lo=np.full(3, -1.0), hi=np.full(3, 1.0), walled=np.array([0, 0, 0, 0, 1, 0], np.int8))
+NO_NBR = (np.zeros(2, np.int64), np.zeros(0, np.int64))
+
+
+def floor_steps(x, v, dt, steps, implicit, mu=0.0, zeta=0.5, zeta_t=1.0):
+    """Integrate one snow particle on the floor z = -1 under gravity; returns (x, v) histories."""
+    m, body, fr = np.array([M]), np.array([-1], np.int32), np.zeros(1)
+    g = np.array([[0.0, 0.0, -G]])
+    xs, vs = [], []
+    for _ in range(steps):
+        acc_c = np.zeros((1, 3))
+        wall_contact_acceleration(x, v, m, FLOOR["lo"], FLOOR["hi"], FLOOR["walled"], R, K_R, zeta, mu, zeta_t, acc_c)
+        if implicit:
+            out, amat, minv = np.zeros((1, 3)), np.zeros((1, 6)), np.zeros((1, 6))
+            implicit_contact_velocity(x, v, v + dt * g, m, body, fr, *NO_NBR, R, K_R, zeta, zeta_t, FLOOR["lo"],
+                                      FLOOR["hi"], FLOOR["walled"], mu, acc_c, dt, out, amat, minv)
+            v = out
+        else:
+            v = v + dt * (g + acc_c)
+        x = x + dt * v
+        xs.append(x[0].copy())
+        vs.append(v[0].copy())
+    return np.array(xs), np.array(vs)
+
+
+@pytest.mark.parametrize("factor", [5.0, 25.0])
+def test_contact_rests_at_the_static_overlap_far_beyond_the_explicit_limit(factor):
+    """Resting on the floor: k_r xi = m g, so z = r - m g / k_r, reached for dt = 5 and 25 sqrt(m / k_r)
+    (explicit symplectic Euler is unstable above 1.24 sqrt(m / k_r) at damping ratio 0.5)."""
+    dt = factor * math.sqrt(M / K_R)
+    x0, v0 = np.array([[0.0, 0.0, -1.0 + 0.006]]), np.array([[0.0, 0.0, -1.0]])
+    xs, vs = floor_steps(x0, v0, dt, int(1.0 / dt) + 10, implicit=True)
+    assert xs[-1, 2] == pytest.approx(-1.0 + R - M * G / K_R, abs=1e-9)
+    assert abs(vs[-1, 2]) < 1e-9
+    # the same step explicitly blows up: the test would see it
+    xe, _ = floor_steps(x0, v0, dt, 60, implicit=False)
+    assert not (np.isfinite(xe[-1]).all() and abs(xe[-1, 2] + 1.0) < 0.1)
+
+
+def test_contact_friction_stops_a_slide_without_reversing_it():
+    """Coulomb friction, sliding at v0 on the floor: decelerates at mu g, stops after v0^2 / (2 mu g).
+    Implicitly (secant coefficient) it may stop early but never reverses, at dt = 2 ms."""
+    mu, v0, dt = 0.3, 0.3, 2e-3
+    x0 = np.array([[0.0, 0.0, -1.0 + R - M * G / K_R]])
+    xs, vs = floor_steps(x0, np.array([[v0, 0.0, 0.0]]), dt, 200, implicit=True, mu=mu)
+    assert np.all(vs[:, 0] >= -1e-12) and np.all(np.diff(vs[:, 0]) <= 1e-12)
+    assert abs(vs[-1, 0]) < 1e-6
+    # while sliding, the deceleration is Coulomb's mu g (within the first steps' transient)
+    sliding = vs[:, 0] > 0.2 * v0
+    decel = -np.diff(vs[:, 0])[sliding[1:]] / dt
+    assert np.median(decel) == pytest.approx(mu * G, rel=0.05)
+    assert xs[-1, 0] == pytest.approx(v0**2 / (2 * mu * G), rel=0.1)
+
+
+def pair_setup(seed=0):
+    """16 object particles (one body) under 9 jittered snow particles that overlap them."""
+    rng = np.random.default_rng(seed)
+    s = 0.01
+    xo = np.array([[i * s, j * s, 0.0] for i in range(4) for j in range(4)])
+    xs = np.array([[i * s + 0.003, j * s + 0.002, 0.008] for i in range(3) for j in range(3)])
+    xs += rng.normal(0, 5e-4, xs.shape)
+    x = np.vstack([xo, xs])
+    n = len(x)
+    body = np.array([0] * 16 + [-1] * 9, np.int32)
+    v = rng.normal(0, 0.3, (n, 3))
+    v[:16] = [0.1, 0.0, -0.2]
+    m = np.full(n, M)
+    m[:16] = 3e-4
+    nbr_start = np.arange(n + 1, dtype=np.int64) * n  # every pair
+    nbr = np.tile(np.arange(n), n).astype(np.int64)
+    return x, v, m, body, np.full(n, 0.5), nbr_start, nbr
+
+
+@pytest.mark.parametrize("dt", [4e-4, 4e-3])
+def test_contact_exchanges_momentum_exactly(dt):
+    """Newton's third law: the snow's momentum change equals minus the impulse the object particles get."""
+    x, v, m, body, fr, nbr_start, nbr = pair_setup()
+    n = len(x)
+    acc_c, f_obj = np.zeros((n, 3)), np.zeros((n, 3))
+    coupling_forces(x, v, m, body, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, acc_c, f_obj)
+    out, amat, minv, damp = np.zeros((n, 3)), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
+    walls = np.zeros(6, np.int8)
+    implicit_contact_velocity(x, v, v, m, body, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, FLOOR["lo"], FLOOR["hi"],
+                              walls, 0.3, acc_c, dt, out, amat, minv)
+    implicit_contact_reaction(x, v, out, m, body, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, dt, f_obj, damp)
+    snow = body < 0
+    dp_snow = (m[snow, None] * (out[snow] - v[snow])).sum(axis=0)
+    impulse_obj = dt * f_obj[~snow].sum(axis=0)
+    assert np.abs(dp_snow).max() > 1e-5  # the contacts did act
+    np.testing.assert_allclose(dp_snow, -impulse_obj, atol=1e-12 * np.abs(dp_snow).max() + 1e-15)
+    # A and its inverse are consistent, and A is symmetric positive definite
+    for i in np.flatnonzero(snow):
+        a = amat[i]
+        A = np.array([[a[0], a[1], a[2]], [a[1], a[3], a[4]], [a[2], a[4], a[5]]])
+        b = minv[i]
+        B = np.array([[b[0], b[1], b[2]], [b[1], b[3], b[4]], [b[2], b[4], b[5]]])
+        np.testing.assert_allclose(A @ B, np.eye(3), atol=1e-10)
+        assert np.linalg.eigvalsh(A).min() >= 1.0 - 1e-12
+
+
+def test_body_damping_is_the_rigid_jacobian_product():
+    """RigidBodies.accumulate: D6 = sum_i J_i^T D_i J_i, J_i = [I, -[r_i]x] (v_i = V + omega x r_i)."""
+    rng = np.random.default_rng(3)
+    n = 7
+    x = rng.normal(size=(n, 3))
+    a = rng.normal(size=(n, 3, 3))
+    D = a @ a.transpose(0, 2, 1)
+    damp = np.stack([D[:, 0, 0], D[:, 0, 1], D[:, 0, 2], D[:, 1, 1], D[:, 1, 2], D[:, 2, 2]], axis=1)
+    bodies = RigidBodies(["b"], [np.zeros(3)], [np.array([1.0, 0, 0, 0])], [np.zeros(3)], [np.zeros(3)], [1.0],
+                         [np.eye(3)], [[]], [False])
+    bodies.accumulate(x, np.zeros(n, np.int32), np.zeros((n, 3)), damp)
+    ref = np.zeros((6, 6))
+    for i in range(n):
+        r = x[i]
+        J = np.hstack([np.eye(3), -np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])])
+        ref += J.T @ D[i] @ J
+    np.testing.assert_allclose(bodies.D6[0], ref, rtol=1e-12, atol=1e-12)
+    # and the rigid velocity of each particle is J (V, omega)
+    V, w = rng.normal(size=3), rng.normal(size=3)
+    r = x[0]
+    J = np.hstack([np.eye(3), -np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])])
+    np.testing.assert_allclose(J @ np.r_[V, w], V + np.cross(w, r), rtol=1e-12)
+
+
+def compressed_packing(seed=1, jitter=0.08, squeeze=0.97):
+    """A 10^3 lattice, squeezed to 97 % spacing (denser than rho_0) and jittered; pair gradients."""
+    s, h, rho0 = 0.01, 0.02, 400.0
+    rng = np.random.default_rng(seed)
+    g = np.arange(10) * s * squeeze
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3) + 0.05
+    x += rng.normal(0, jitter * s, x.shape)
+    n = len(x)
+    m = np.full(n, rho0 * s**3)
+    grid = NeighbourGrid(np.zeros(3), np.full(3, 0.2), h, n, np.float64)
+    perm = grid.sort(x).copy()
+    x = x[perm]
+    nbr_start, nbr = grid.build(x)
+    nbr = nbr[: nbr_start[-1]].copy()
+    rho = np.zeros(n)
+    density_summation(x, m, nbr_start, nbr, h * h, poly6_coef(h), rho)
+    gw = np.zeros((len(nbr), 3))
+    body = np.full(n, -1, np.int32)
+    pair_gradients(x, m, rho, body, nbr_start, nbr, h, spiky_grad_coef(h), False, gw, gw)
+    v = rng.normal(0, 0.05, (n, 3))
+    return dict(x=x, m=m, rho=rho, v=v, body=body, nbr_start=nbr_start, nbr=nbr, gw=gw, rho0=rho0)
+
+
+def end_of_step_residual(c, p, v_new, dt, k):
+    """r_i = rho_i (1 + dt sum_j (v_i - v_j) . gw_ij) - rho_0 - p_i / k, computed in NumPy."""
+    owner = np.repeat(np.arange(len(c["rho"])), np.diff(c["nbr_start"]))
+    dv = v_new[owner] - v_new[c["nbr"]]
+    div = np.bincount(owner, weights=(dv * c["gw"]).sum(axis=1), minlength=len(c["rho"]))
+    return c["rho"] * (1.0 + dt * div) - c["rho0"] - p / k
+
+
+@pytest.mark.parametrize("dt", [2e-3, 5e-3])
+def test_implicit_pressure_satisfies_its_equation(dt):
+    """With the end-of-step velocity v* + dt a(p), the continuity density equals rho_0 + p / k
+    (p > 0), or p = 0 where the particle expands: the residual is at the solver's tolerance."""
+    c = compressed_packing()
+    k, tol = 400.0, 1e-6
+    n = len(c["rho"])
+    solver = ImplicitPressure(n, np.float64, tol, 1, 5000)
+    p = np.zeros(n)
+    v = c["v"].copy()
+    solver.solve(c["rho"], c["m"], v, c["body"], c["nbr_start"], c["nbr"], c["gw"], c["rho0"], k, 2.0, True, dt, p)
+    assert solver.last_converged and p.max() > 100.0  # the squeezed packing is under pressure
+    r = end_of_step_residual(c, p, v, dt, k)
+    active = p > 0
+    assert np.abs(r[active]).mean() < 2 * tol * c["rho0"]
+    assert np.all(r[~active] <= 2 * tol * c["rho0"] * 50)  # clamped: expanding (r <= 0), up to the tolerance
+
+
+def test_implicit_pressure_tends_to_the_explicit_equation_of_state_as_dt_goes_to_zero():
+    """dt -> 0: p -> k (rho - rho_0)_+, the explicit scheme's pressure.  The difference has a
+    first-order part (dt rho div v*) and a second-order one (dt^2 k times the pressure Laplacian,
+    O(1) at the explicit CFL limit): it must fall at least tenfold per tenfold smaller dt."""
+    c = compressed_packing()
+    k, n = 400.0, len(c["rho"])
+    explicit = np.maximum(k * (c["rho"] - c["rho0"]), 0.0)
+    errs = []
+    for dt in (1e-5, 1e-6):
+        solver = ImplicitPressure(n, np.float64, 1e-9, 1, 5000)
+        p = np.zeros(n)
+        solver.solve(c["rho"], c["m"], c["v"].copy(), c["body"], c["nbr_start"], c["nbr"], c["gw"], c["rho0"], k,
+                     2.0, True, dt, p)
+        errs.append(np.abs(p - explicit).max() / explicit.max())
+    assert errs[1] < 1e-3
+    assert errs[0] / errs[1] > 8.0  # at least first order in dt
+
+
+@pytest.fixture(scope="module")
+def implicit_column():
+    from conftest import scene
+    from test_settling import ETA
+
+    sc = scene({
+        "simulation": {"duration": 1.5, "pressure_solver": "implicit", "contact_solver": "implicit", "dt_max": 0.01},
+        "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
+        "sintering": {"enabled": False},
+        "snow": {"stiffness": 400.0, "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": ETA}},
+        "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.25]}],
+    })
+    sim = snowsim.Simulation(sc)
+    sim.advance(1.0)
+    slopes, moments = [], []
+    for _ in range(25):
+        sim.advance(0.02)
+        st = sim.state
+        sel = interior(st, sim.model.h, np.percentile(st.x[:, 2], 99.5))
+        slopes.append(np.polyfit(st.x[sel, 2], st.p[sel], 1)[0])
+        moments.append(gradient_moment(st, sim.model, sel))
+    sim.mean_slope, sim.mean_moment = float(np.mean(slopes)), float(np.mean(moments))
+    return sim
+
+
+def test_implicit_column_is_hydrostatic_at_five_times_the_explicit_step(implicit_column):
+    """The settling column of test_settling with the implicit pressure and contacts: the step is the
+    acoustic limit 2 h / c = 2 ms (the explicit CFL limit is 0.4 h / c = 0.4 ms), and the column still
+    stands hydrostatically: slope * M = -rho_0 g within 10 %, slope within 20 % (as the explicit test)."""
+    sim = implicit_column
+    md, st, s = sim.model, sim.state, sim.stats
+    assert s.dt_max == pytest.approx(2.0 * md.h / md.sound_speed, rel=1e-9)
+    assert s.limiter_counts.get("acoustic", 0) > 0.9 * s.steps
+    assert s.pressure_unconverged == 0
+    assert sim.mean_slope * sim.mean_moment == pytest.approx(-md.rho0 * G, rel=0.10)
+    assert sim.mean_slope == pytest.approx(-md.rho0 * G, rel=0.20)
+    speed = np.linalg.norm(st.v, axis=1)
+    assert np.percentile(speed, 99) < 0.02 and s.wall_corrections == 0
+    # the floor carries the column on its springs at their static overlap: no particle sinks into it
+    assert st.x[:, 2].min() > R - 0.2 * R
+
+
+def test_implicit_scene_fields_are_validated(make_scene):
+    with pytest.raises(snowsim.SceneError) as e:
+        make_scene({"simulation": {"pressure_solver": "iisph"}})
+    assert "simulation.pressure_solver" in str(e.value) and "implicit" in str(e.value)
+    with pytest.raises(snowsim.SceneError) as e:
+        make_scene({"simulation": {"implicit_courant": 0.0}})
+    assert "simulation.implicit_courant" in str(e.value)
