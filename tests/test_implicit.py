@@ -246,13 +246,14 @@ def implicit_column():
     return sim
 
 
-def test_implicit_column_is_hydrostatic_at_five_times_the_explicit_step(implicit_column):
+def test_implicit_column_is_hydrostatic_at_four_times_the_explicit_step(implicit_column):
     """The settling column of test_settling with the implicit pressure and contacts: the step is the
-    acoustic limit 2 h / c = 2 ms (the explicit CFL limit is 0.4 h / c = 0.4 ms), and the column still
+    acoustic limit 1.5 h / c = 1.5 ms (the explicit CFL limit is 0.4 h / c = 0.4 ms), and the column still
     stands hydrostatically: slope * M = -rho_0 g within 10 %, slope within 20 % (as the explicit test)."""
     sim = implicit_column
     md, st, s = sim.model, sim.state, sim.stats
-    assert s.dt_max == pytest.approx(2.0 * md.h / md.sound_speed, rel=1e-9)
+    assert md.implicit_courant == 1.5  # the default
+    assert s.dt_max == pytest.approx(1.5 * md.h / md.sound_speed, rel=1e-9)
     assert s.limiter_counts.get("acoustic", 0) > 0.9 * s.steps
     assert s.pressure_unconverged == 0
     assert sim.mean_slope * sim.mean_moment == pytest.approx(-md.rho0 * G, rel=0.10)

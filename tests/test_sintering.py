@@ -14,7 +14,7 @@ S = 0.01
 
 SOLVERS = {
     "explicit": {},
-    # backward-Euler pressure and contacts (the paper scenes' setting): 2 ms steps instead of 0.4 ms
+    # backward-Euler pressure and contacts (the paper scenes' setting): 1.5 ms steps instead of 0.4 ms
     "implicit": {"pressure_solver": "implicit", "contact_solver": "implicit", "dt_max": 0.005},
 }
 
@@ -65,8 +65,8 @@ def test_plate_lift(make_scene, T, q, lo, hi, solver):
 
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_hard_jerk_tears_warm_snow_off(make_scene, solver):
-    """The same warm contact, lifted at once at 1 m/s (about 3000 m/s^2 in one 0.4 ms step, 500 m/s^2
-    in one 2 ms step): most tears off."""
+    """The same warm contact, lifted at once at 1 m/s (about 3000 m/s^2 in one 0.4 ms step, 670 m/s^2
+    in one 1.5 ms step): most tears off."""
     frac, _ = attached_fraction(plate_scene(make_scene, -1.0, lift=1.0, ramp=0.0, solver=solver), 0.06)
     assert frac < 0.5
 

@@ -138,7 +138,7 @@ class Model:
     pressure_max_iterations: int = 100
     implicit_contact: bool = False
     eta_updates: int = 0
-    implicit_courant: float = 2.0
+    implicit_courant: float = 1.5
     heat_enabled: bool = False
     heat_radius: float = 0.0
     heat_lap_coef: float = 0.0
