@@ -209,6 +209,58 @@ def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, diag):
         diag[i] = mass * m[i] / dt + vi * vi * acc * (2.0 / 3.0)
 
 
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv):
+    """pinv[i] = B_i^-1 (xx, xy, xz, yy, yz, zz), B_i the approximate 3x3 diagonal block of the
+    implicit operator, for block-Jacobi preconditioning [s/kg]::
+
+        B_i = (m_i/dt) C_i + V_i^2 sum_j (eta_i + eta_j) V_j (|g|^2 I + g g^T) / 2,   g = grad W_ij
+
+    (C_i = I, or the contact matrix ac[i] with ``use_ac``).  Its trace / 3 is ``jacobi_diagonal``'s
+    d_i; unlike d_i it keeps the direction of a contact's stiffness (a particle pressed on a wall
+    is stiff along the normal only), which a scalar preconditioner averages away.
+    """
+    for i in prange(m.shape[0]):
+        b0, b1, b2, b3, b4, b5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]  # V_j grad W_ij
+            c = (eta[i] + eta[j]) * rho[j] / m[j]  # (eta_i + eta_j) / V_j, times V_j^2 |grad W|^2 below
+            g2 = gx * gx + gy * gy + gz * gz
+            b0 += c * (g2 + gx * gx)
+            b1 += c * gx * gy
+            b2 += c * gx * gz
+            b3 += c * (g2 + gy * gy)
+            b4 += c * gy * gz
+            b5 += c * (g2 + gz * gz)
+        vi = m[i] / rho[i]
+        f = 0.5 * vi * vi
+        md = m[i] / dt
+        if use_ac:
+            a0, a1, a2, a3, a4, a5 = md * ac[i, 0], md * ac[i, 1], md * ac[i, 2], md * ac[i, 3], md * ac[i, 4], md * ac[i, 5]
+        else:
+            a0, a1, a2, a3, a4, a5 = md, 0.0, 0.0, md, 0.0, md
+        a0 += f * b0
+        a1 += f * b1
+        a2 += f * b2
+        a3 += f * b3
+        a4 += f * b4
+        a5 += f * b5
+        c00 = a3 * a5 - a4 * a4
+        c01 = a2 * a4 - a1 * a5
+        c02 = a1 * a4 - a2 * a3
+        c11 = a0 * a5 - a2 * a2
+        c12 = a1 * a2 - a0 * a4
+        c22 = a0 * a3 - a1 * a1
+        inv = 1.0 / (a0 * c00 + a1 * c01 + a2 * c02)
+        pinv[i, 0] = inv * c00
+        pinv[i, 1] = inv * c01
+        pinv[i, 2] = inv * c02
+        pinv[i, 3] = inv * c11
+        pinv[i, 4] = inv * c12
+        pinv[i, 5] = inv * c22
+
+
 @njit(parallel=True, cache=True)
 def operator_finish(m, u, a_visc, inv_dt, use_ac, ac, out):
     """out_i = m_i (u_i / dt - a_visc_i): the implicit operator A u.
@@ -230,8 +282,9 @@ def operator_finish(m, u, a_visc, inv_dt, use_ac, ac, out):
 
 
 @njit(parallel=True, cache=True)
-def cg_init(m, v_star, inv_dt, use_ac, ac, au, diag, body, r, z, p):
-    """r = b - A u with b = m v*/dt (m C v*/dt with ``use_ac``); z = p = r / d.  Returns (r.z, b.b/d).
+def cg_init(m, v_star, inv_dt, use_ac, ac, au, pinv, body, r, z, p):
+    """r = b - A u with b = m v*/dt (m C v*/dt with ``use_ac``); z = p = P r (P: ``block_preconditioner``).
+    Returns (r.z, b.P b).
 
     Rows of object particles (body >= 0) are fixed velocities, not unknowns:
     their residual is 0, so search directions never change them.
@@ -239,23 +292,25 @@ def cg_init(m, v_star, inv_dt, use_ac, ac, au, diag, body, r, z, p):
     rz = 0.0
     bb = 0.0
     for i in prange(r.shape[0]):
-        di = diag[i]
         free = 1.0 if body[i] < 0 else 0.0
         wx, wy, wz = v_star[i, 0], v_star[i, 1], v_star[i, 2]
         if use_ac:
             wx, wy, wz = (ac[i, 0] * wx + ac[i, 1] * wy + ac[i, 2] * wz,
                           ac[i, 1] * wx + ac[i, 3] * wy + ac[i, 4] * wz,
                           ac[i, 2] * wx + ac[i, 4] * wy + ac[i, 5] * wz)
-        for c in range(3):
-            w = wx if c == 0 else (wy if c == 1 else wz)
-            b = m[i] * w * inv_dt * free
-            ri = b - au[i, c] * free
-            r[i, c] = ri
-            zi = ri / di
-            z[i, c] = zi
-            p[i, c] = zi
-            rz += ri * zi
-            bb += b * b / di
+        c = m[i] * inv_dt * free
+        bx, by, bz = c * wx, c * wy, c * wz
+        rx, ry, rz_ = bx - au[i, 0] * free, by - au[i, 1] * free, bz - au[i, 2] * free
+        zx = pinv[i, 0] * rx + pinv[i, 1] * ry + pinv[i, 2] * rz_
+        zy = pinv[i, 1] * rx + pinv[i, 3] * ry + pinv[i, 4] * rz_
+        zz = pinv[i, 2] * rx + pinv[i, 4] * ry + pinv[i, 5] * rz_
+        r[i, 0], r[i, 1], r[i, 2] = rx, ry, rz_
+        z[i, 0], z[i, 1], z[i, 2] = zx, zy, zz
+        p[i, 0], p[i, 1], p[i, 2] = zx, zy, zz
+        rz += rx * zx + ry * zy + rz_ * zz
+        bb += (bx * (pinv[i, 0] * bx + pinv[i, 1] * by + pinv[i, 2] * bz)
+               + by * (pinv[i, 1] * bx + pinv[i, 3] * by + pinv[i, 4] * bz)
+               + bz * (pinv[i, 2] * bx + pinv[i, 4] * by + pinv[i, 5] * bz))
     return rz, bb
 
 
@@ -269,19 +324,20 @@ def dot3(a, b):
 
 
 @njit(parallel=True, cache=True)
-def cg_update(alpha, p, ap, diag, body, u, r, z):
-    """u += alpha p; r -= alpha A p (free rows only); z = r / d.  Returns r.z."""
+def cg_update(alpha, p, ap, pinv, body, u, r, z):
+    """u += alpha p; r -= alpha A p (free rows only); z = P r.  Returns r.z."""
     rz = 0.0
     for i in prange(u.shape[0]):
-        di = diag[i]
         free = 1.0 if body[i] < 0 else 0.0
         for c in range(3):
             u[i, c] += alpha * p[i, c]
-            ri = r[i, c] - alpha * ap[i, c] * free
-            r[i, c] = ri
-            zi = ri / di
-            z[i, c] = zi
-            rz += ri * zi
+            r[i, c] -= alpha * ap[i, c] * free
+        rx, ry, rz_ = r[i, 0], r[i, 1], r[i, 2]
+        zx = pinv[i, 0] * rx + pinv[i, 1] * ry + pinv[i, 2] * rz_
+        zy = pinv[i, 1] * rx + pinv[i, 3] * ry + pinv[i, 4] * rz_
+        zz = pinv[i, 2] * rx + pinv[i, 4] * ry + pinv[i, 5] * rz_
+        z[i, 0], z[i, 1], z[i, 2] = zx, zy, zz
+        rz += rx * zx + ry * zy + rz_ * zz
     return rz
 
 
@@ -346,7 +402,7 @@ class ImplicitViscosity:
         self.r, self.z, self.p, self.ap, self.a_visc = z3(), z3(), z3(), z3(), z3()
         self.gradv = np.zeros((n, 9), dtype=dtype)
         self.tau = np.zeros((n, 6), dtype=dtype)
-        self.diag = np.zeros(n, dtype=dtype)
+        self.pinv = np.zeros((n, 6), dtype=dtype)
         self.tol = float(tolerance)
         self.floor = (100.0 * float(np.finfo(dtype).eps)) ** 2
         self.max_iter = int(max_iterations)
@@ -395,23 +451,23 @@ class ImplicitViscosity:
         inv_dt = 1.0 / dt
         self._use_ac = contact is not None
         self._ac = contact if contact is not None else self._no_ac
-        jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.diag)
+        block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.pinv)
         u[:] = v_star
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-        rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.diag, body, self.r, self.z, self.p)
+        rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z, self.p)
         # stop when the preconditioned residual has dropped by ``tol`` relative to the
         # residual at u = v* (the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
         if a_prev is not None and rz > target:
             warm_guess(v_star, a_prev, dt, body, u)
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-            rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.diag, body, self.r, self.z, self.p)
+            rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z, self.p)
             if rz_warm < rz:
                 rz = rz_warm
             else:  # the old change is no help (e.g. right after an impact): start from v* again
                 u[:] = v_star
                 self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-                rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.diag, body, self.r, self.z, self.p)
+                rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z, self.p)
         it = 0
         while rz > target and it < self.max_iter:
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
@@ -419,7 +475,7 @@ class ImplicitViscosity:
             if not pap > 0.0:
                 break
             alpha = rz / pap
-            rz_new = cg_update(alpha, self.p, self.ap, self.diag, body, u, self.r, self.z)
+            rz_new = cg_update(alpha, self.p, self.ap, self.pinv, body, u, self.r, self.z)
             cg_direction(rz_new / rz, self.z, self.p)
             rz = rz_new
             it += 1
@@ -431,7 +487,7 @@ class ImplicitViscosity:
             viscous_stress(self.gradv, eta, self.tau)
             stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
             operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, self.ap)
-            rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.diag, body, self.r, self.z,
+            rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z,
                             self.p)
             if rz <= target:  # u is the solution for the eta of its own shear rate
                 break
@@ -441,7 +497,7 @@ class ImplicitViscosity:
                 if not pap > 0.0:
                     break
                 alpha = rz / pap
-                rz_new = cg_update(alpha, self.p, self.ap, self.diag, body, u, self.r, self.z)
+                rz_new = cg_update(alpha, self.p, self.ap, self.pinv, body, u, self.r, self.z)
                 cg_direction(rz_new / rz, self.z, self.p)
                 rz = rz_new
                 it += 1
