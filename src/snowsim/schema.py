@@ -116,7 +116,7 @@ SIMULATION = Section(
         "contact_factor": Field("float", 0.5, "Contact limit: dt <= contact_factor * sqrt(m / k_r) of the wall springs.", "", lo=0.0, hi=1.0, lo_open=True),
         # time integration of the pressure (same equation of state): "explicit" (symplectic Euler, dt bound
         # by the sound speed) or "implicit" (backward Euler, pressure_implicit_euler; dt bound by |v| only)
-        "pressure_solver": Field("choice", "explicit", "'explicit': pressure from the start-of-step density, dt <= cfl * h / (c + |v|max); 'implicit': backward Euler (relaxed Jacobi), dt <= cfl * spacing / |v|max.", choices=("explicit", "implicit")),
+        "pressure_solver": Field("choice", "explicit", "'explicit': pressure from the start-of-step density, dt <= cfl * h / (c + |v|max); 'implicit': backward Euler (relaxed Jacobi, pressure_implicit_euler), dt <= cfl * spacing / |v|max and implicit_courant * h / c.", choices=("explicit", "implicit")),
         # implicit pressure: acoustic Courant number, dt <= implicit_courant * h / c. The Jacobi sweeps grow
         # as (c dt / h)^2; at 1.5 the stomp's adhesion metrics are those of the explicit solver, at 2.0 13 %
         # less snow sticks (docs/performance.md#implicit-pressure-and-contacts)
