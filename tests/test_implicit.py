@@ -24,7 +24,7 @@ from snowsim.physics.walls_bell2005 import wall_contact_acceleration
 from snowsim.rigid_bodies import RigidBodies
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_settling import gradient_moment, interior  # noqa: E402
+from test_settling import settled_column  # noqa: E402
 
 M = 4e-4  # kg, a snow particle of 1 cm at 400 kg/m^3
 K_R = 400.0  # N/m, the default wall spring (4e4 Pa x 1 cm)
@@ -224,26 +224,9 @@ def test_implicit_pressure_tends_to_the_explicit_equation_of_state_as_dt_goes_to
 @pytest.fixture(scope="module")
 def implicit_column():
     from conftest import scene
-    from test_settling import ETA
 
-    sc = scene({
-        "simulation": {"duration": 1.5, "pressure_solver": "implicit", "contact_solver": "implicit", "dt_max": 0.01},
-        "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
-        "sintering": {"enabled": False},
-        "snow": {"stiffness": 400.0, "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": ETA}},
-        "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.25]}],
-    })
-    sim = snowsim.Simulation(sc)
-    sim.advance(1.0)
-    slopes, moments = [], []
-    for _ in range(25):
-        sim.advance(0.02)
-        st = sim.state
-        sel = interior(st, sim.model.h, np.percentile(st.x[:, 2], 99.5))
-        slopes.append(np.polyfit(st.x[sel, 2], st.p[sel], 1)[0])
-        moments.append(gradient_moment(st, sim.model, sel))
-    sim.mean_slope, sim.mean_moment = float(np.mean(slopes)), float(np.mean(moments))
-    return sim
+    return settled_column(scene, simulation={"pressure_solver": "implicit", "contact_solver": "implicit",
+                                             "dt_max": 0.01})
 
 
 def test_implicit_column_is_hydrostatic_at_four_times_the_explicit_step(implicit_column):

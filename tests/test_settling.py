@@ -55,10 +55,12 @@ def gradient_moment(st, md, sel):
     return float(moment[inverse][sel].mean())
 
 
-def settled_column(make_scene, pressure_force="symmetric"):
+def settled_column(make_scene, pressure_force="symmetric", simulation=None):
+    """The column settled for 1 s, then 25 samples in 1.0-1.5 s (mean_slope, mean_moment);
+    ``simulation`` adds keys to the scene's [simulation] (test_implicit: the implicit solvers)."""
     # a Newtonian, frictionless column that fills the footprint of the box
     sc = make_scene({
-        "simulation": {"duration": 1.5},
+        "simulation": {"duration": 1.5, **(simulation or {})},
         "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
         "sintering": {"enabled": False},  # cohesion would add to the pressure: test pressure alone
         "snow": {"stiffness": 400.0, "pressure_force": pressure_force,

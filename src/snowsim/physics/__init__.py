@@ -13,7 +13,8 @@ a NaN must still propagate so a blown-up run is caught by the step's finiteness
 check.  Results move at the float32 rounding level (relative 1e-7..1e-6).
 Measured per kernel on the stomp scene (docs/performance.md): density 1.4-1.6x,
 velocity gradient 1.2-1.4x, heat 1.2-1.35x, pair gradients, stress divergence,
-Jacobi diagonal 1.15x, and the branch-free sintering loop (1.5-2x together with
+Jacobi diagonal 1.15x (now the 3x3 block preconditioner, which kept the flags
+unmeasured), and the branch-free sintering loop (1.5-2x together with
 its rewrite); the neighbour scan and the coupling gained nothing and stay
 without.  Numba's cache keys on each kernel's own file: after editing these
 flags delete ``physics/__pycache__`` or the old machine code is reused.

@@ -34,6 +34,9 @@ import math
 
 from numba import njit, prange
 
+from .sym3 import store6, sym3_apply, sym3_inverse
+from .walls_bell2005 import wall_face
+
 
 @njit(inline="always", cache=True)
 def _contact_terms(nx, ny, nz, vn, fn, vt, mu, kd, kt, k_r, dt, mi):
@@ -47,6 +50,16 @@ def _contact_terms(nx, ny, nz, vn, fn, vt, mu, kd, kt, k_r, dt, mi):
     return (cn * nx * nx + ct * (1.0 - nx * nx), (cn - ct) * nx * ny, (cn - ct) * nx * nz,
             cn * ny * ny + ct * (1.0 - ny * ny), (cn - ct) * ny * nz, cn * nz * nz + ct * (1.0 - nz * nz),
             -s * nx, -s * ny, -s * nz)
+
+
+IDENTITY6 = (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+
+
+@njit(inline="always", cache=True)
+def _add9(s, e):
+    """Element-wise sum of two 9-tuples."""
+    return (s[0] + e[0], s[1] + e[1], s[2] + e[2], s[3] + e[3], s[4] + e[4], s[5] + e[5], s[6] + e[6],
+            s[7] + e[7], s[8] + e[8])
 
 
 @njit(parallel=True, cache=True)
@@ -68,16 +81,13 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
             v_out[i, 0] = v_other[i, 0]
             v_out[i, 1] = v_other[i, 1]
             v_out[i, 2] = v_other[i, 2]
-            for c in range(6):
-                e = 1.0 if c == 0 or c == 3 or c == 5 else 0.0
-                minv[i, c] = e
-                amat[i, c] = e
+            store6(minv, i, IDENTITY6)
+            store6(amat, i, IDENTITY6)
             continue
         mi = m[i]
-        a0, a1, a2, a3, a4, a5 = 1.0, 0.0, 0.0, 1.0, 0.0, 1.0
-        b0 = v_other[i, 0] - v[i, 0] + dt * acc_c[i, 0]
-        b1 = v_other[i, 1] - v[i, 1] + dt * acc_c[i, 1]
-        b2 = v_other[i, 2] - v[i, 2] + dt * acc_c[i, 2]
+        # e = (A as xx, xy, xz, yy, yz, zz; b), summed over the contacts
+        e = (1.0, 0.0, 0.0, 1.0, 0.0, 1.0, v_other[i, 0] - v[i, 0] + dt * acc_c[i, 0],
+             v_other[i, 1] - v[i, 1] + dt * acc_c[i, 1], v_other[i, 2] - v[i, 2] + dt * acc_c[i, 2])
         vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
         # walls (at rest)
         kdw = 2.0 * zeta * math.sqrt(k_r * mi)
@@ -85,13 +95,7 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
         for face in range(6):
             if walled[face] == 0:
                 continue
-            a = face // 2
-            if face % 2 == 0:
-                sign = 1.0
-                d = x[i, a] - lo[a]
-            else:
-                sign = -1.0
-                d = hi[a] - x[i, a]
+            a, sign, d = wall_face(face, x, i, lo, hi)
             ov = radius - d
             if ov <= 0.0:
                 continue
@@ -104,16 +108,7 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
                 continue
             tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
             vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-            e = _contact_terms(nx, ny, nz, vn, fn, vt, wall_friction, kdw, ktw, k_r, dt, mi)
-            a0 += e[0]
-            a1 += e[1]
-            a2 += e[2]
-            a3 += e[3]
-            a4 += e[4]
-            a5 += e[5]
-            b0 += e[6]
-            b1 += e[7]
-            b2 += e[8]
+            e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, wall_friction, kdw, ktw, k_r, dt, mi))
         # object particles (moving with their body)
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         for k in range(nbr_start[i], nbr_start[i + 1]):
@@ -137,39 +132,15 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
                 continue
             tx, ty, tz = wx - vn * nx, wy - vn * ny, wz - vn * nz
             vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-            e = _contact_terms(nx, ny, nz, vn, fn, vt, max(friction[i], friction[j]), kd, 2.0 * zeta_t * root, k_r, dt, mi)
-            a0 += e[0]
-            a1 += e[1]
-            a2 += e[2]
-            a3 += e[3]
-            a4 += e[4]
-            a5 += e[5]
-            b0 += e[6]
-            b1 += e[7]
-            b2 += e[8]
-        # solve the symmetric 3x3 system A dv = b (cofactors)
-        c00 = a3 * a5 - a4 * a4
-        c01 = a2 * a4 - a1 * a5
-        c02 = a1 * a4 - a2 * a3
-        c11 = a0 * a5 - a2 * a2
-        c12 = a1 * a2 - a0 * a4
-        c22 = a0 * a3 - a1 * a1
-        inv_det = 1.0 / (a0 * c00 + a1 * c01 + a2 * c02)
-        v_out[i, 0] = vx + inv_det * (c00 * b0 + c01 * b1 + c02 * b2)
-        v_out[i, 1] = vy + inv_det * (c01 * b0 + c11 * b1 + c12 * b2)
-        v_out[i, 2] = vz + inv_det * (c02 * b0 + c12 * b1 + c22 * b2)
-        amat[i, 0] = a0
-        amat[i, 1] = a1
-        amat[i, 2] = a2
-        amat[i, 3] = a3
-        amat[i, 4] = a4
-        amat[i, 5] = a5
-        minv[i, 0] = inv_det * c00
-        minv[i, 1] = inv_det * c01
-        minv[i, 2] = inv_det * c02
-        minv[i, 3] = inv_det * c11
-        minv[i, 4] = inv_det * c12
-        minv[i, 5] = inv_det * c22
+            e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, max(friction[i], friction[j]), kd,
+                                        2.0 * zeta_t * root, k_r, dt, mi))
+        # solve the symmetric 3x3 system A dv = b
+        store6(amat, i, e)
+        store6(minv, i, sym3_inverse(e[0], e[1], e[2], e[3], e[4], e[5]))
+        dv = sym3_apply(minv, i, e[6], e[7], e[8])
+        v_out[i, 0] = vx + dv[0]
+        v_out[i, 1] = vy + dv[1]
+        v_out[i, 2] = vz + dv[2]
 
 
 @njit(parallel=True, cache=True)

@@ -37,6 +37,7 @@ from numba import njit, prange
 
 from . import FASTMATH
 from .pressure_mueller2003 import pressure_gravity_acceleration
+from .sym3 import sym3_apply
 
 ZERO3 = np.zeros(3)
 
@@ -120,10 +121,7 @@ def effective_acceleration(a, minv, body, out):
             out[i, 1] = 0.0
             out[i, 2] = 0.0
         else:
-            ax, ay, az = a[i, 0], a[i, 1], a[i, 2]
-            out[i, 0] = minv[i, 0] * ax + minv[i, 1] * ay + minv[i, 2] * az
-            out[i, 1] = minv[i, 1] * ax + minv[i, 3] * ay + minv[i, 4] * az
-            out[i, 2] = minv[i, 2] * ax + minv[i, 4] * ay + minv[i, 5] * az
+            out[i, 0], out[i, 1], out[i, 2] = sym3_apply(minv, i, a[i, 0], a[i, 1], a[i, 2])
 
 
 @njit(parallel=True, cache=True)

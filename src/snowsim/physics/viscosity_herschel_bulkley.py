@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import FASTMATH
+from .sym3 import store6, sym3_apply, sym3_inverse
 
 GAMMA_FLOOR = 1e-12
 """Shear rates below this [1/s] are treated as this (avoids 0/0)."""
@@ -192,33 +193,17 @@ def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def jacobi_diagonal(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, diag):
-    """Approximate diagonal of the implicit operator, for preconditioning:
-    d_i = m_i/dt + V_i^2 sum_j (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j [kg/s]
-    (the u_i coefficient of -V_i f_i(u), averaged over the three components);
-    with ``use_ac`` the mass term is m_i/dt times the mean diagonal of the
-    contact matrix ac[i] (see ``operator_finish``)."""
-    for i in prange(m.shape[0]):
-        acc = 0.0
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            j = nbr[k]
-            g2 = grad_w[k, 0] * grad_w[k, 0] + grad_w[k, 1] * grad_w[k, 1] + grad_w[k, 2] * grad_w[k, 2]
-            acc += (eta[i] + eta[j]) * g2 * rho[j] / m[j]  # = (eta_i + eta_j) V_j |grad W|^2 (0 for masked snow-object pairs)
-        vi = m[i] / rho[i]
-        mass = (ac[i, 0] + ac[i, 3] + ac[i, 5]) / 3.0 if use_ac else 1.0
-        diag[i] = mass * m[i] / dt + vi * vi * acc * (2.0 / 3.0)
-
-
-@njit(parallel=True, cache=True, fastmath=FASTMATH)
 def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv):
     """pinv[i] = B_i^-1 (xx, xy, xz, yy, yz, zz), B_i the approximate 3x3 diagonal block of the
     implicit operator, for block-Jacobi preconditioning [s/kg]::
 
         B_i = (m_i/dt) C_i + V_i^2 sum_j (eta_i + eta_j) V_j (|g|^2 I + g g^T) / 2,   g = grad W_ij
 
-    (C_i = I, or the contact matrix ac[i] with ``use_ac``).  Its trace / 3 is ``jacobi_diagonal``'s
-    d_i; unlike d_i it keeps the direction of a contact's stiffness (a particle pressed on a wall
-    is stiff along the normal only), which a scalar preconditioner averages away.
+    (C_i = I, or the contact matrix ac[i] with ``use_ac``).  Its trace / 3 is the scalar Jacobi
+    diagonal used before (m_i/dt + V_i^2 sum_j (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j); unlike
+    it the block keeps the direction of a contact's stiffness (a particle pressed on a wall is
+    stiff along the normal only), which a scalar preconditioner averages away (stomp with the
+    implicit contacts: 10.6 -> 6.6 CG iterations per step).
     """
     for i in prange(m.shape[0]):
         b0, b1, b2, b3, b4, b5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
@@ -246,19 +231,7 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
         a3 += f * b3
         a4 += f * b4
         a5 += f * b5
-        c00 = a3 * a5 - a4 * a4
-        c01 = a2 * a4 - a1 * a5
-        c02 = a1 * a4 - a2 * a3
-        c11 = a0 * a5 - a2 * a2
-        c12 = a1 * a2 - a0 * a4
-        c22 = a0 * a3 - a1 * a1
-        inv = 1.0 / (a0 * c00 + a1 * c01 + a2 * c02)
-        pinv[i, 0] = inv * c00
-        pinv[i, 1] = inv * c01
-        pinv[i, 2] = inv * c02
-        pinv[i, 3] = inv * c11
-        pinv[i, 4] = inv * c12
-        pinv[i, 5] = inv * c22
+        store6(pinv, i, sym3_inverse(a0, a1, a2, a3, a4, a5))
 
 
 @njit(parallel=True, cache=True)
@@ -273,9 +246,7 @@ def operator_finish(m, u, a_visc, inv_dt, use_ac, ac, out):
     for i in prange(u.shape[0]):
         ux, uy, uz = u[i, 0], u[i, 1], u[i, 2]
         if use_ac:
-            ux, uy, uz = (ac[i, 0] * ux + ac[i, 1] * uy + ac[i, 2] * uz,
-                          ac[i, 1] * ux + ac[i, 3] * uy + ac[i, 4] * uz,
-                          ac[i, 2] * ux + ac[i, 4] * uy + ac[i, 5] * uz)
+            ux, uy, uz = sym3_apply(ac, i, ux, uy, uz)
         out[i, 0] = m[i] * (ux * inv_dt - a_visc[i, 0])
         out[i, 1] = m[i] * (uy * inv_dt - a_visc[i, 1])
         out[i, 2] = m[i] * (uz * inv_dt - a_visc[i, 2])
@@ -295,22 +266,17 @@ def cg_init(m, v_star, inv_dt, use_ac, ac, au, pinv, body, r, z, p):
         free = 1.0 if body[i] < 0 else 0.0
         wx, wy, wz = v_star[i, 0], v_star[i, 1], v_star[i, 2]
         if use_ac:
-            wx, wy, wz = (ac[i, 0] * wx + ac[i, 1] * wy + ac[i, 2] * wz,
-                          ac[i, 1] * wx + ac[i, 3] * wy + ac[i, 4] * wz,
-                          ac[i, 2] * wx + ac[i, 4] * wy + ac[i, 5] * wz)
+            wx, wy, wz = sym3_apply(ac, i, wx, wy, wz)
         c = m[i] * inv_dt * free
         bx, by, bz = c * wx, c * wy, c * wz
         rx, ry, rz_ = bx - au[i, 0] * free, by - au[i, 1] * free, bz - au[i, 2] * free
-        zx = pinv[i, 0] * rx + pinv[i, 1] * ry + pinv[i, 2] * rz_
-        zy = pinv[i, 1] * rx + pinv[i, 3] * ry + pinv[i, 4] * rz_
-        zz = pinv[i, 2] * rx + pinv[i, 4] * ry + pinv[i, 5] * rz_
+        zx, zy, zz = sym3_apply(pinv, i, rx, ry, rz_)
         r[i, 0], r[i, 1], r[i, 2] = rx, ry, rz_
         z[i, 0], z[i, 1], z[i, 2] = zx, zy, zz
         p[i, 0], p[i, 1], p[i, 2] = zx, zy, zz
         rz += rx * zx + ry * zy + rz_ * zz
-        bb += (bx * (pinv[i, 0] * bx + pinv[i, 1] * by + pinv[i, 2] * bz)
-               + by * (pinv[i, 1] * bx + pinv[i, 3] * by + pinv[i, 4] * bz)
-               + bz * (pinv[i, 2] * bx + pinv[i, 4] * by + pinv[i, 5] * bz))
+        px, py, pz = sym3_apply(pinv, i, bx, by, bz)
+        bb += bx * px + by * py + bz * pz
     return rz, bb
 
 
@@ -333,9 +299,7 @@ def cg_update(alpha, p, ap, pinv, body, u, r, z):
             u[i, c] += alpha * p[i, c]
             r[i, c] -= alpha * ap[i, c] * free
         rx, ry, rz_ = r[i, 0], r[i, 1], r[i, 2]
-        zx = pinv[i, 0] * rx + pinv[i, 1] * ry + pinv[i, 2] * rz_
-        zy = pinv[i, 1] * rx + pinv[i, 3] * ry + pinv[i, 4] * rz_
-        zz = pinv[i, 2] * rx + pinv[i, 4] * ry + pinv[i, 5] * rz_
+        zx, zy, zz = sym3_apply(pinv, i, rx, ry, rz_)
         z[i, 0], z[i, 1], z[i, 2] = zx, zy, zz
         rz += rx * zx + ry * zy + rz_ * zz
     return rz
@@ -419,6 +383,20 @@ class ImplicitViscosity:
         stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
         operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, out)
 
+    def _iterate(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, body, u, rz, target, it):
+        """CG iterations from the state in r, z, p until r.z <= target or max_iter; returns (r.z, it)."""
+        while rz > target and it < self.max_iter:
+            self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
+            pap = dot3(self.p, self.ap)
+            if not pap > 0.0:
+                break
+            alpha = rz / pap
+            rz_new = cg_update(alpha, self.p, self.ap, self.pinv, body, u, self.r, self.z)
+            cg_direction(rz_new / rz, self.z, self.p)
+            rz = rz_new
+            it += 1
+        return rz, it
+
     def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body, a_prev=None, contact=None,
               update_eta=None, eta_updates=0):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
@@ -468,17 +446,7 @@ class ImplicitViscosity:
                 u[:] = v_star
                 self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
                 rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z, self.p)
-        it = 0
-        while rz > target and it < self.max_iter:
-            self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
-            pap = dot3(self.p, self.ap)
-            if not pap > 0.0:
-                break
-            alpha = rz / pap
-            rz_new = cg_update(alpha, self.p, self.ap, self.pinv, body, u, self.r, self.z)
-            cg_direction(rz_new / rz, self.z, self.p)
-            rz = rz_new
-            it += 1
+        rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, body, u, rz, target, 0)
         self.last_eta_updates = 0
         for _ in range(eta_updates if update_eta is not None else 0):
             velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
@@ -491,16 +459,7 @@ class ImplicitViscosity:
                             self.p)
             if rz <= target:  # u is the solution for the eta of its own shear rate
                 break
-            while rz > target and it < self.max_iter:
-                self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
-                pap = dot3(self.p, self.ap)
-                if not pap > 0.0:
-                    break
-                alpha = rz / pap
-                rz_new = cg_update(alpha, self.p, self.ap, self.pinv, body, u, self.r, self.z)
-                cg_direction(rz_new / rz, self.z, self.p)
-                rz = rz_new
-                it += 1
+            rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, body, u, rz, target, it)
         if not self._use_ac:
             restore_momentum(m, v_star, u, body)
         if a_prev is not None:

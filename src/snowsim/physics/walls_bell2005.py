@@ -24,6 +24,15 @@ import math
 from numba import njit, prange
 
 
+@njit(inline="always", cache=True)
+def wall_face(face, x, i, lo, hi):
+    """(axis, inward normal sign, distance) of particle i to face 0..5 (x-, x+, y-, y+, z-, z+)."""
+    a = face // 2
+    if face % 2 == 0:
+        return a, 1.0, x[i, a] - lo[a]
+    return a, -1.0, hi[a] - x[i, a]
+
+
 @njit(parallel=True, cache=True)
 def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, zeta_t, acc):
     """acc[i] += (f_n + f_d + f_u) / m_i summed over the walled faces [m/s^2].
@@ -37,13 +46,7 @@ def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, 
         for face in range(6):
             if walled[face] == 0:
                 continue
-            a = face // 2
-            if face % 2 == 0:
-                sign = 1.0
-                d = x[i, a] - lo[a]
-            else:
-                sign = -1.0
-                d = hi[a] - x[i, a]
+            a, sign, d = wall_face(face, x, i, lo, hi)
             xi = radius - d
             if xi <= 0.0:
                 continue

@@ -1,0 +1,35 @@
+"""Symmetric 3x3 matrices stored as six numbers (xx, xy, xz, yy, yz, zz): inline helpers."""
+
+from numba import njit
+
+
+@njit(inline="always", cache=True)
+def sym3_inverse(a0, a1, a2, a3, a4, a5):
+    """The inverse of the symmetric matrix (a0..a5), by cofactors, as six numbers."""
+    c00 = a3 * a5 - a4 * a4
+    c01 = a2 * a4 - a1 * a5
+    c02 = a1 * a4 - a2 * a3
+    c11 = a0 * a5 - a2 * a2
+    c12 = a1 * a2 - a0 * a4
+    c22 = a0 * a3 - a1 * a1
+    inv = 1.0 / (a0 * c00 + a1 * c01 + a2 * c02)
+    return inv * c00, inv * c01, inv * c02, inv * c11, inv * c12, inv * c22
+
+
+@njit(inline="always", cache=True)
+def sym3_apply(s, i, x, y, z):
+    """s[i] (a symmetric matrix as row i of an (n, 6) array) times the vector (x, y, z)."""
+    return (s[i, 0] * x + s[i, 1] * y + s[i, 2] * z,
+            s[i, 1] * x + s[i, 3] * y + s[i, 4] * z,
+            s[i, 2] * x + s[i, 4] * y + s[i, 5] * z)
+
+
+@njit(inline="always", cache=True)
+def store6(s, i, e):
+    """s[i, :] = the six numbers e."""
+    s[i, 0] = e[0]
+    s[i, 1] = e[1]
+    s[i, 2] = e[2]
+    s[i, 3] = e[3]
+    s[i, 4] = e[4]
+    s[i, 5] = e[5]
