@@ -131,7 +131,7 @@ def test_contact_exchanges_momentum_exactly(dt):
 
 
 def test_body_damping_is_the_rigid_jacobian_product():
-    """RigidBodies.accumulate: D6 = sum_i J_i^T D_i J_i, J_i = [I, -[r_i]x] (v_i = V + omega x r_i)."""
+    """RigidBodies.damping6: D6 = sum_i J_i^T D_i J_i, J_i = [I, -[r_i]x] (v_i = V + omega x r_i)."""
     rng = np.random.default_rng(3)
     n = 7
     x = rng.normal(size=(n, 3))
@@ -146,7 +146,7 @@ def test_body_damping_is_the_rigid_jacobian_product():
         r = x[i]
         J = np.hstack([np.eye(3), -np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])])
         ref += J.T @ D[i] @ J
-    np.testing.assert_allclose(bodies.D6[0], ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(bodies.damping6(0), ref, rtol=1e-12, atol=1e-12)
     # and the rigid velocity of each particle is J (V, omega)
     V, w = rng.normal(size=3), rng.normal(size=3)
     r = x[0]

@@ -102,7 +102,7 @@ class RigidBodies:
         self._entry = [None] * self.n
         self.force = np.zeros((self.n, 3))
         self.torque = np.zeros((self.n, 3))
-        self.D6 = None  # per-body 6x6 contact damping of the implicit contacts (accumulate), or None
+        self._damp = None  # (body index, damping rows, lever arms) of the implicit contacts (accumulate)
         R = self.rotations()
         for b in range(self.n):
             self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ np.asarray(omega[b], dtype=np.float64)
@@ -140,11 +140,10 @@ class RigidBodies:
 
         damp: optional per-particle 3x3 damping (xx, xy, xz, yy, yz, zz) [N s/m], shape (n, 6), of
         the implicitly integrated contacts (``contact_implicit_bell2005.implicit_contact_reaction``):
-        summed into each body's 6x6 ``D6 = sum_i J_i^T D_i J_i`` (J_i maps the body's (V, omega)
-        to the particle's velocity V + omega x r_i) for ``advance``.
+        kept for ``advance``, which sums a dynamic body's 6x6 damping from it (``damping6``).
         """
         sel = body >= 0
-        self.D6 = None
+        self._damp = None
         if not sel.any():
             self.force[:] = 0
             self.torque[:] = 0
@@ -157,23 +156,31 @@ class RigidBodies:
             self.force[:, c] = np.bincount(b, weights=fs[:, c], minlength=self.n)
             self.torque[:, c] = np.bincount(b, weights=tq[:, c], minlength=self.n)
         if damp is not None:
-            d = damp[sel].astype(np.float64)
-            D = np.empty((d.shape[0], 3, 3))
-            D[:, 0, 0], D[:, 0, 1], D[:, 0, 2] = d[:, 0], d[:, 1], d[:, 2]
-            D[:, 1, 0], D[:, 1, 1], D[:, 1, 2] = d[:, 1], d[:, 3], d[:, 4]
-            D[:, 2, 0], D[:, 2, 1], D[:, 2, 2] = d[:, 2], d[:, 4], d[:, 5]
-            # J_i^T D J_i with J_i = [I, -[r]x]: blocks D, -D [r]x, [r]x D, -[r]x D [r]x
-            X = np.zeros((d.shape[0], 3, 3))  # [r]x
-            X[:, 0, 1], X[:, 0, 2], X[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
-            X[:, 1, 0], X[:, 2, 0], X[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-            DX = D @ X
-            per = np.empty((d.shape[0], 6, 6))
-            per[:, :3, :3] = D
-            per[:, :3, 3:] = -DX
-            per[:, 3:, :3] = -np.transpose(DX, (0, 2, 1))
-            per[:, 3:, 3:] = -X @ DX
-            self.D6 = np.zeros((self.n, 6, 6))
-            np.add.at(self.D6, b, per)
+            self._damp = (b, damp[sel].astype(np.float64), r)
+
+    def damping6(self, b: int) -> np.ndarray | None:
+        """Body b's 6x6 contact damping ``D6 = sum_i J_i^T D_i J_i`` over its particles (J_i maps the
+        body's (V, omega) to the particle's velocity V + omega x r_i = V - [r_i]x omega), from the
+        last ``accumulate``; None without implicit contacts."""
+        if self._damp is None:
+            return None
+        bidx, d, r = self._damp
+        mine = bidx == b
+        d, r = d[mine], r[mine]
+        D = np.empty((d.shape[0], 3, 3))
+        D[:, 0, 0], D[:, 0, 1], D[:, 0, 2] = d[:, 0], d[:, 1], d[:, 2]
+        D[:, 1, 0], D[:, 1, 1], D[:, 1, 2] = d[:, 1], d[:, 3], d[:, 4]
+        D[:, 2, 0], D[:, 2, 1], D[:, 2, 2] = d[:, 2], d[:, 4], d[:, 5]
+        X = np.zeros((d.shape[0], 3, 3))  # [r]x
+        X[:, 0, 1], X[:, 0, 2], X[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+        X[:, 1, 0], X[:, 2, 0], X[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+        DX = (D @ X).sum(axis=0)
+        out = np.empty((6, 6))  # J^T D J blocks: D, -D [r]x, [r]x D, -[r]x D [r]x
+        out[:3, :3] = D.sum(axis=0)
+        out[:3, 3:] = -DX
+        out[3:, :3] = -DX.T
+        out[3:, 3:] = -(X @ D @ X).sum(axis=0)
+        return out
 
     def advance(self, dt: float, t: float, gravity):
         """Integrate every body over [t, t + dt]."""
@@ -182,14 +189,15 @@ class RigidBodies:
         for b in range(self.n):
             k = self.phase(b, t + dt)
             w_now = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]
-            if k is None and self.D6 is not None:
+            D6 = self.damping6(b) if k is None else None
+            if D6 is not None:
                 # linearly implicit in the contacts: (M6 + dt D6) (dV, dw) = dt (F + M g, torque)
                 I_w = R[b] @ self.I_body[b] @ R[b].T
                 M6 = np.zeros((6, 6))
                 M6[:3, :3] = self.M[b] * np.eye(3)
                 M6[3:, 3:] = I_w
                 rhs = dt * np.concatenate([self.force[b] + self.M[b] * g, self.torque[b]])
-                dV = np.linalg.solve(M6 + dt * self.D6[b], rhs)
+                dV = np.linalg.solve(M6 + dt * D6, rhs)
                 self.V[b] += dV[:3]
                 w = w_now + dV[3:]
                 self.L[b] = I_w @ w

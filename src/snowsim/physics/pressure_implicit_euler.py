@@ -72,7 +72,7 @@ def pressure_system(rho, m, v, body, minv, nbr_start, nbr, grad_w, rho0, dt, sca
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def pressure_jacobi_sweep(rho, p, a_p, body, nbr_start, nbr, grad_w, source, diag, dt, inv_k, omega, clamp,
+def pressure_jacobi_sweep(rho, p, a_p, nbr_start, nbr, grad_w, source, diag, dt, inv_k, omega, clamp,
                           p_new):
     """One relaxed Jacobi sweep; returns (sum of |r_i| over active particles, active count).
 
@@ -192,7 +192,7 @@ class ImplicitPressure:
         while it < self.max_iter:
             pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, self.a_p)
             effective_acceleration(self.a_p, self.minv, body, self.a_eff)
-            err_sum, count = pressure_jacobi_sweep(rho, p, self.a_eff, body, nbr_start, nbr, grad_w, self.source,
+            err_sum, count = pressure_jacobi_sweep(rho, p, self.a_eff, nbr_start, nbr, grad_w, self.source,
                                                    self.diag, dt, inv_k, self.OMEGA, clamp, self.p_new)
             p[:] = self.p_new
             it += 1
