@@ -76,6 +76,25 @@ def test_blow_up_stops_and_keeps_output(make_scene, tmp_path, capsys):
     assert (tmp_path / "o" / "frames" / "frame_00000.npz").exists()
 
 
+def test_unconverged_implicit_solves_are_reported(tmp_path, capsys):
+    """A pressure solve capped at one Jacobi sweep with an unreachable tolerance: the run completes (exit 0),
+    summary.json counts the unconverged steps and the CLI warns, naming the fields to change, even --quiet."""
+    import tomli_w
+    from conftest import BASE, deep_merge
+
+    cfg = deep_merge(BASE, {"simulation": {"duration": 0.02, "fps": 50, "pressure_solver": "implicit",
+                                           "pressure_tolerance": 1e-8, "pressure_max_iterations": 1}})
+    p = tmp_path / "capped.toml"
+    p.write_text(tomli_w.dumps(cfg))
+    code = main(["run", str(p), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    bad = summary["pressure_solver"]["unconverged_steps"]
+    assert code == 0 and summary["status"] == "completed"
+    assert 0 < bad <= summary["steps"] and summary["pressure_solver"]["iterations_max"] == 1
+    assert f"in {bad} of {summary['steps']} steps" in err and "simulation.pressure_max_iterations" in err
+
+
 def test_python_api_step_and_run(make_scene, tmp_path):
     sim = snowsim.Simulation(make_scene())
     dt = sim.step()

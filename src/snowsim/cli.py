@@ -119,6 +119,14 @@ def _cmd_run(args) -> int:
         return _error(f"{e}\n  frames written so far and summary.json are in {args.out}", EXIT_UNSTABLE)
     except KeyboardInterrupt:
         return _error(f"interrupted; frames written so far and summary.json are in {args.out}", EXIT_INTERRUPTED)
+    for key, label, hint in (
+            ("viscosity_solver", "implicit viscosity", "raise snow.viscosity.max_iterations or lower simulation.dt_max"),
+            ("pressure_solver", "implicit pressure",
+             "raise simulation.pressure_max_iterations or lower simulation.implicit_courant")):
+        bad = summary.get(key, {}).get("unconverged_steps", 0)
+        if bad:  # shown even with --quiet: the result is less accurate than the tolerance says
+            print(f"snowsim: warning: the {label} solve stopped at its iteration cap without reaching its "
+                  f"tolerance in {bad} of {summary['steps']} steps; {hint}", file=sys.stderr)
     if not args.quiet:
         print(f"snowsim: done: {summary['frames']} frames, {summary['steps']} steps, "
               f"{summary['wall_time_s']:.1f} s wall ({summary['steps_per_s']:.0f} steps/s)", file=sys.stderr)
