@@ -34,22 +34,32 @@ import math
 
 from numba import njit, prange
 
+from .coupling_bell2005 import pair_contact
 from .sym3 import store6, sym3_apply, sym3_inverse
 from .walls_bell2005 import wall_face
 
 
 @njit(inline="always", cache=True)
+def _friction_coefficient(kt, vt, mu, fn):
+    """c_t = min(k_t, mu f_n / |v_t|): viscous when sticking, the Coulomb secant when sliding [N s/m]."""
+    if vt > 0.0 and kt * vt > mu * fn:
+        return mu * fn / vt
+    return kt
+
+
+@njit(inline="always", cache=True)
+def _normal_tangential(cn, ct, nx, ny, nz):
+    """cn n n^T + ct (I - n n^T) as (xx, xy, xz, yy, yz, zz)."""
+    return (cn * nx * nx + ct * (1.0 - nx * nx), (cn - ct) * nx * ny, (cn - ct) * nx * nz,
+            cn * ny * ny + ct * (1.0 - ny * ny), (cn - ct) * ny * nz, cn * nz * nz + ct * (1.0 - nz * nz))
+
+
+@njit(inline="always", cache=True)
 def _contact_terms(nx, ny, nz, vn, fn, vt, mu, kd, kt, k_r, dt, mi):
     """One pushing contact's terms: A (xx, xy, xz, yy, yz, zz) and b increments."""
-    cn = dt * (kd + dt * k_r) / mi
-    ct = kt
-    if vt > 0.0 and kt * vt > mu * fn:
-        ct = mu * fn / vt
-    ct = dt * ct / mi
+    a = _normal_tangential(dt * (kd + dt * k_r) / mi, dt * _friction_coefficient(kt, vt, mu, fn) / mi, nx, ny, nz)
     s = dt * dt * k_r / mi * vn
-    return (cn * nx * nx + ct * (1.0 - nx * nx), (cn - ct) * nx * ny, (cn - ct) * nx * nz,
-            cn * ny * ny + ct * (1.0 - ny * ny), (cn - ct) * ny * nz, cn * nz * nz + ct * (1.0 - nz * nz),
-            -s * nx, -s * ny, -s * nz)
+    return a[0], a[1], a[2], a[3], a[4], a[5], -s * nx, -s * ny, -s * nz
 
 
 IDENTITY6 = (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
@@ -110,30 +120,17 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
             vt = math.sqrt(tx * tx + ty * ty + tz * tz)
             e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, wall_friction, kdw, ktw, k_r, dt, mi))
         # object particles (moving with their body)
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             if body[j] < 0:
                 continue
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
-            dz = zi - x[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            ov = 2.0 * radius - r
-            if ov <= 0.0 or r <= 0.0:
-                continue
-            nx, ny, nz = dx / r, dy / r, dz / r
-            wx, wy, wz = vx - v[j, 0], vy - v[j, 1], vz - v[j, 2]
-            vn = wx * nx + wy * ny + wz * nz
-            root = math.sqrt(k_r * 0.5 * (mi + m[j]))
-            kd = 2.0 * zeta * root
-            fn = k_r * ov - kd * vn
-            if fn <= 0.0:
+            ov, nx, ny, nz, wx, wy, wz, vn, kd, kt, fn = pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t)
+            if ov <= 0.0 or fn <= 0.0:
                 continue
             tx, ty, tz = wx - vn * nx, wy - vn * ny, wz - vn * nz
             vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-            e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, max(friction[i], friction[j]), kd,
-                                        2.0 * zeta_t * root, k_r, dt, mi))
+            e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, max(friction[i], friction[j]), kd, kt, k_r, dt,
+                                        mi))
         # solve the symmetric 3x3 system A dv = b
         store6(amat, i, e)
         store6(minv, i, sym3_inverse(e[0], e[1], e[2], e[3], e[4], e[5]))
@@ -163,37 +160,21 @@ def implicit_contact_reaction(x, v, v_new, m, body, friction, nbr_start, nbr, ra
     for i in prange(x.shape[0]):
         if body[i] < 0:
             continue
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         fx = 0.0
         fy = 0.0
         fz = 0.0
-        d0, d1, d2, d3, d4, d5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        d = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # damping, summed over the pushing pairs
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             if body[j] >= 0:
                 continue
-            dx = x[j, 0] - xi  # normal from the object particle to the snow particle
-            dy = x[j, 1] - yi
-            dz = x[j, 2] - zi
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            ov = 2.0 * radius - r
-            if ov <= 0.0 or r <= 0.0:
-                continue
-            nx, ny, nz = dx / r, dy / r, dz / r
-            wx, wy, wz = v[j, 0] - v[i, 0], v[j, 1] - v[i, 1], v[j, 2] - v[i, 2]
-            vn = wx * nx + wy * ny + wz * nz
-            root = math.sqrt(k_r * 0.5 * (m[i] + m[j]))
-            kd = 2.0 * zeta * root
-            kt = 2.0 * zeta_t * root
-            fn = k_r * ov - kd * vn
-            if fn <= 0.0:
+            # the pair seen from the snow particle j: n from the object particle to it, w = v_j - v_i
+            ov, nx, ny, nz, wx, wy, wz, vn, kd, kt, fn = pair_contact(x, v, m, j, i, radius, k_r, zeta, zeta_t)
+            if ov <= 0.0 or fn <= 0.0:
                 continue
             tx, ty, tz = wx - vn * nx, wy - vn * ny, wz - vn * nz
             vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-            mu = max(friction[i], friction[j])
-            ct = kt
-            if vt > 0.0 and kt * vt > mu * fn:
-                ct = mu * fn / vt
+            ct = _friction_coefficient(kt, vt, max(friction[i], friction[j]), fn)
             ux, uy, uz = v_new[j, 0] - v[j, 0], v_new[j, 1] - v[j, 1], v_new[j, 2] - v[j, 2]
             un = ux * nx + uy * ny + uz * nz
             # the snow particle's extra force: -(kd + dt k_r) N du - dt k_r N w - ct T du
@@ -204,19 +185,9 @@ def implicit_contact_reaction(x, v, v_new, m, body, friction, nbr_start, nbr, ra
             fx -= ex
             fy -= ey
             fz -= ez
-            cn = kd + dt * k_r
-            d0 += cn * nx * nx + ct * (1.0 - nx * nx)
-            d1 += (cn - ct) * nx * ny
-            d2 += (cn - ct) * nx * nz
-            d3 += cn * ny * ny + ct * (1.0 - ny * ny)
-            d4 += (cn - ct) * ny * nz
-            d5 += cn * nz * nz + ct * (1.0 - nz * nz)
-        damp[i, 0] = d0
-        damp[i, 1] = d1
-        damp[i, 2] = d2
-        damp[i, 3] = d3
-        damp[i, 4] = d4
-        damp[i, 5] = d5
+            e = _normal_tangential(kd + dt * k_r, ct, nx, ny, nz)
+            d = (d[0] + e[0], d[1] + e[1], d[2] + e[2], d[3] + e[3], d[4] + e[4], d[5] + e[5])
+        store6(damp, i, d)
         force_obj[i, 0] += fx
         force_obj[i, 1] += fy
         force_obj[i, 2] += fz

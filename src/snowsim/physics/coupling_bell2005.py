@@ -20,12 +20,36 @@ import math
 from numba import njit, prange
 
 
+@njit(inline="always", cache=True)
+def pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t):
+    """Bell-2005 contact of particles i and j (radii ``radius``), seen from i.
+
+    Returns (overlap xi [m], n = (x_i - x_j)/|x_ij|, w = v_i - v_j [m/s], v_n = w . n [m/s],
+    k_d, k_t [N s/m] of the mean mass, f_n = k_r xi - k_d v_n [N], unclamped); xi <= 0 when
+    the particles do not touch (the other values are then not computed).
+    """
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    dz = x[i, 2] - x[j, 2]
+    r = math.sqrt(dx * dx + dy * dy + dz * dz)
+    ov = 2.0 * radius - r
+    if ov <= 0.0 or r <= 0.0:
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    nx, ny, nz = dx / r, dy / r, dz / r
+    wx = v[i, 0] - v[j, 0]
+    wy = v[i, 1] - v[j, 1]
+    wz = v[i, 2] - v[j, 2]
+    vn = wx * nx + wy * ny + wz * nz
+    root = math.sqrt(k_r * 0.5 * (m[i] + m[j]))
+    kd = 2.0 * zeta * root
+    return ov, nx, ny, nz, wx, wy, wz, vn, kd, 2.0 * zeta_t * root, k_r * ov - kd * vn
+
+
 @njit(parallel=True, cache=True)
 def coupling_forces(x, v, m, body, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, acc, force_obj):
     """Snow i: acc[i] += F_i / m_i.  Object i: force_obj[i] = F_i [N] (overwritten)."""
     for i in prange(x.shape[0]):
         snow_i = body[i] < 0
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         fx = 0.0
         fy = 0.0
         fz = 0.0
@@ -33,21 +57,9 @@ def coupling_forces(x, v, m, body, friction, nbr_start, nbr, radius, k_r, zeta, 
             j = nbr[k]
             if (body[j] < 0) == snow_i:
                 continue
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
-            dz = zi - x[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            ov = 2.0 * radius - r
-            if ov <= 0.0 or r <= 0.0:
+            ov, nx, ny, nz, wx, wy, wz, vn, kd, kt, fn = pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t)
+            if ov <= 0.0:
                 continue
-            nx, ny, nz = dx / r, dy / r, dz / r
-            wx = v[i, 0] - v[j, 0]
-            wy = v[i, 1] - v[j, 1]
-            wz = v[i, 2] - v[j, 2]
-            vn = wx * nx + wy * ny + wz * nz
-            meff = 0.5 * (m[i] + m[j])
-            root = math.sqrt(k_r * meff)
-            fn = k_r * ov - 2.0 * zeta * root * vn
             if fn < 0.0:
                 fn = 0.0
             tx, ty, tz = wx - vn * nx, wy - vn * ny, wz - vn * nz
@@ -56,7 +68,7 @@ def coupling_forces(x, v, m, body, friction, nbr_start, nbr, radius, k_r, zeta, 
             fy += fn * ny
             fz += fn * nz
             if vt > 0.0:
-                ft = min(max(friction[i], friction[j]) * fn, 2.0 * zeta_t * root * vt) / vt
+                ft = min(max(friction[i], friction[j]) * fn, kt * vt) / vt
                 fx -= ft * tx
                 fy -= ft * ty
                 fz -= ft * tz
