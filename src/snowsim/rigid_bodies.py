@@ -78,6 +78,54 @@ def rigid_particle_kinematics(body, r_local, X, R, V, W, x, v):
         v[i, 2] = V[b, 2] + W[b, 0] * ry - W[b, 1] * rx
 
 
+@njit(cache=True)
+def body_wrench(x, body, f, X, damp, use_damp, force, torque, d6):
+    """Per body b: force[b] = sum_i f_i [N], torque[b] = sum_i r_i x f_i [N m] (r_i = x_i - X_b), and
+    with ``use_damp`` its 6x6 contact damping d6[b] = sum_i J_i^T D_i J_i [N s/m ...] over its particles i.
+
+    D_i: damp[i] (xx, xy, xz, yy, yz, zz); J_i = [I, -[r_i]x] maps the body's (V, omega) to the
+    particle velocity V + omega x r_i, so J^T D J = [[D, -D [r]x], [[r]x D, -[r]x D [r]x]].
+    One serial pass in float64 (a few object particles per snow particle: microseconds).
+    """
+    force[:] = 0.0
+    torque[:] = 0.0
+    d6[:] = 0.0
+    D = np.empty((3, 3))
+    S = np.empty((3, 3))  # [r]x
+    DS = np.empty((3, 3))
+    for i in range(body.shape[0]):
+        b = body[i]
+        if b < 0:
+            continue
+        rx = np.float64(x[i, 0]) - X[b, 0]
+        ry = np.float64(x[i, 1]) - X[b, 1]
+        rz = np.float64(x[i, 2]) - X[b, 2]
+        fx, fy, fz = np.float64(f[i, 0]), np.float64(f[i, 1]), np.float64(f[i, 2])
+        force[b, 0] += fx
+        force[b, 1] += fy
+        force[b, 2] += fz
+        torque[b, 0] += ry * fz - rz * fy
+        torque[b, 1] += rz * fx - rx * fz
+        torque[b, 2] += rx * fy - ry * fx
+        if not use_damp:
+            continue
+        D[0, 0], D[0, 1], D[0, 2] = damp[i, 0], damp[i, 1], damp[i, 2]
+        D[1, 0], D[1, 1], D[1, 2] = damp[i, 1], damp[i, 3], damp[i, 4]
+        D[2, 0], D[2, 1], D[2, 2] = damp[i, 2], damp[i, 4], damp[i, 5]
+        S[0, 0], S[0, 1], S[0, 2] = 0.0, -rz, ry
+        S[1, 0], S[1, 1], S[1, 2] = rz, 0.0, -rx
+        S[2, 0], S[2, 1], S[2, 2] = -ry, rx, 0.0
+        for a in range(3):
+            for c in range(3):
+                DS[a, c] = D[a, 0] * S[0, c] + D[a, 1] * S[1, c] + D[a, 2] * S[2, c]
+        for a in range(3):
+            for c in range(3):
+                d6[b, a, c] += D[a, c]
+                d6[b, a, 3 + c] -= DS[a, c]
+                d6[b, 3 + c, a] -= DS[a, c]  # [r]x D = -(D [r]x)^T
+                d6[b, 3 + a, 3 + c] -= S[a, 0] * DS[0, c] + S[a, 1] * DS[1, c] + S[a, 2] * DS[2, c]
+
+
 class RigidBodies:
     """State and parameters of all bodies (arrays over bodies, float64).
 
@@ -102,7 +150,9 @@ class RigidBodies:
         self._entry = [None] * self.n
         self.force = np.zeros((self.n, 3))
         self.torque = np.zeros((self.n, 3))
-        self._damp = None  # (body index, damping rows, lever arms) of the implicit contacts (accumulate)
+        self._d6 = np.zeros((self.n, 6, 6))  # contact damping per body (accumulate, implicit contacts)
+        self._has_d6 = False
+        self._no_damp = np.zeros((1, 6))
         R = self.rotations()
         for b in range(self.n):
             self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ np.asarray(omega[b], dtype=np.float64)
@@ -140,47 +190,19 @@ class RigidBodies:
 
         damp: optional per-particle 3x3 damping (xx, xy, xz, yy, yz, zz) [N s/m], shape (n, 6), of
         the implicitly integrated contacts (``contact_implicit_bell2005.implicit_contact_reaction``):
-        kept for ``advance``, which sums a dynamic body's 6x6 damping from it (``damping6``).
+        each body's 6x6 damping is summed from it (``damping6``) for ``advance``.
         """
-        sel = body >= 0
-        self._damp = None
-        if not sel.any():
-            self.force[:] = 0
-            self.torque[:] = 0
+        self._has_d6 = damp is not None
+        if self.n == 0:
             return
-        b = body[sel]
-        fs = f[sel].astype(np.float64)
-        r = x[sel].astype(np.float64) - self.X[b]
-        tq = np.cross(r, fs)
-        for c in range(3):
-            self.force[:, c] = np.bincount(b, weights=fs[:, c], minlength=self.n)
-            self.torque[:, c] = np.bincount(b, weights=tq[:, c], minlength=self.n)
-        if damp is not None:
-            self._damp = (b, damp[sel].astype(np.float64), r)
+        body_wrench(x, body, f, self.X, damp if damp is not None else self._no_damp, damp is not None,
+                    self.force, self.torque, self._d6)
 
     def damping6(self, b: int) -> np.ndarray | None:
         """Body b's 6x6 contact damping ``D6 = sum_i J_i^T D_i J_i`` over its particles (J_i maps the
         body's (V, omega) to the particle's velocity V + omega x r_i = V - [r_i]x omega), from the
         last ``accumulate``; None without implicit contacts."""
-        if self._damp is None:
-            return None
-        bidx, d, r = self._damp
-        mine = bidx == b
-        d, r = d[mine], r[mine]
-        D = np.empty((d.shape[0], 3, 3))
-        D[:, 0, 0], D[:, 0, 1], D[:, 0, 2] = d[:, 0], d[:, 1], d[:, 2]
-        D[:, 1, 0], D[:, 1, 1], D[:, 1, 2] = d[:, 1], d[:, 3], d[:, 4]
-        D[:, 2, 0], D[:, 2, 1], D[:, 2, 2] = d[:, 2], d[:, 4], d[:, 5]
-        X = np.zeros((d.shape[0], 3, 3))  # [r]x
-        X[:, 0, 1], X[:, 0, 2], X[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
-        X[:, 1, 0], X[:, 2, 0], X[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-        DX = (D @ X).sum(axis=0)
-        out = np.empty((6, 6))  # J^T D J blocks: D, -D [r]x, [r]x D, -[r]x D [r]x
-        out[:3, :3] = D.sum(axis=0)
-        out[:3, 3:] = -DX
-        out[3:, :3] = -DX.T
-        out[3:, 3:] = -(X @ D @ X).sum(axis=0)
-        return out
+        return self._d6[b] if self._has_d6 else None
 
     def advance(self, dt: float, t: float, gravity):
         """Integrate every body over [t, t + dt]."""
