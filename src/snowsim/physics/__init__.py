@@ -2,6 +2,15 @@
 
 Every function here takes flat NumPy arrays (never objects) and is compiled
 with Numba.  Parallel loops write only to their own particle's slot.
+
+Which kernels are parallel: those with a neighbour loop, the per-iteration
+kernels of the conjugate-gradient solve and the yield laws (``parallel=True``);
+the once-per-step elementwise kernels (kick, drift, clamps, copies) are serial.
+A serial kernel compiles in 0.11 s against 0.34 s for the same loop with
+``parallel=True`` (cold JIT of the 512-particle block 29.0 -> 21.9 s together
+with the permutation rewrite in ``neighbours_grid``), and at scene sizes (a
+few thousand particles) it runs faster than the 3.7 us a parallel launch
+costs; at 274 k particles the block ran no slower (docs/performance.md).
 """
 
 FASTMATH = {"reassoc", "contract", "arcp", "nsz"}  # a set: Numba accepts no frozenset

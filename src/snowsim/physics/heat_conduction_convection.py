@@ -77,10 +77,10 @@ def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, f_flat, f
         dTdt[i] = acc + conv_rate * o * (t_air - ti)
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def integrate_temperature(T, dTdt, dt):
     """T += dt dT/dt (explicit Euler)."""
-    for i in prange(T.shape[0]):
+    for i in range(T.shape[0]):
         T[i] += dt * dTdt[i]
 
 

@@ -5,17 +5,17 @@ Plus the reductions the adaptive time step needs.
 
 import math
 
-from numba import njit, prange
+from numba import njit
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def max_speed_and_acceleration(v, acc):
     """(max |v| [m/s], max |a| [m/s^2]); NaN if any component is not finite."""
     n = v.shape[0]
     v2 = 0.0
     a2 = 0.0
     bad = 0
-    for i in prange(n):
+    for i in range(n):
         s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
         t = acc[i, 0] * acc[i, 0] + acc[i, 1] * acc[i, 1] + acc[i, 2] * acc[i, 2]
         if not (math.isfinite(s) and math.isfinite(t)):
@@ -27,52 +27,52 @@ def max_speed_and_acceleration(v, acc):
     return math.sqrt(v2), math.sqrt(a2)
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def kick(v, acc, dt, out):
     """out = v + dt acc (out may be v)."""
-    for i in prange(v.shape[0]):
+    for i in range(v.shape[0]):
         for c in range(3):
             out[i, c] = v[i, c] + dt * acc[i, c]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def drift(x, v, dt):
     """x += dt v."""
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         for c in range(3):
             x[i, c] += dt * v[i, c]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def add_into(acc, other):
     """acc += other for (n, 3) arrays."""
-    for i in prange(acc.shape[0]):
+    for i in range(acc.shape[0]):
         for c in range(3):
             acc[i, c] += other[i, c]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def min_ratio(rho, eta):
     """min_i rho_i / eta_i over particles with eta > 0 (inf if none) [s/m^2]."""
     best = math.inf
-    for i in prange(rho.shape[0]):
+    for i in range(rho.shape[0]):
         if eta[i] > 0.0:
             best = min(best, rho[i] / eta[i])
     return best
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def zero_on_objects(a, body):
     """a[i] = 0 where body[i] >= 0 (object particles)."""
-    for i in prange(a.shape[0]):
+    for i in range(a.shape[0]):
         if body[i] >= 0:
             a[i] = 0.0
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def object_particle_forces(m, acc, gravity, body, force_obj, out):
     """out[i] = m_i (acc_i - g) + force_obj_i for object particles, 0 for snow [N]."""
-    for i in prange(m.shape[0]):
+    for i in range(m.shape[0]):
         if body[i] < 0:
             for c in range(3):
                 out[i, c] = 0.0

@@ -38,11 +38,11 @@ def _cell_axis(xa, lo, inv_cell, n):
     return c
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def assign_cells(x, lo, inv_cell, dims, cell_of):
     """cell_of[i] = linear index (z-major) of the cell holding particle i."""
     nx, ny, nz = dims[0], dims[1], dims[2]
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         cx = _cell_axis(x[i, 0], lo[0], inv_cell, nx)
         cy = _cell_axis(x[i, 1], lo[1], inv_cell, ny)
         cz = _cell_axis(x[i, 2], lo[2], inv_cell, nz)
@@ -82,10 +82,27 @@ def counting_sort(cell_of, counts, cell_start, perm):
 
 
 @njit(parallel=True, cache=True)
-def permute_rows(src, perm, dst):
-    """dst[k] = src[perm[k]] for a 1-D or 2-D array (rows permuted)."""
+def _permute_words(src, perm, dst):
+    """dst[k, c] = src[perm[k], c] for 2-D arrays of one word type (explicit loops: a row
+    assignment ``dst[k] = src[perm[k]]`` compiled 8x slower, 3 s per signature)."""
     for k in prange(perm.shape[0]):
-        dst[k] = src[perm[k]]
+        p = perm[k]
+        for c in range(src.shape[1]):
+            dst[k, c] = src[p, c]
+
+
+def permute_rows(src, perm, dst):
+    """dst[k] = src[perm[k]] for a 1-D or 2-D C-contiguous array (rows permuted).
+
+    Every row is copied as raw 4-byte words (float32, int32, int64 rows) or bytes (int8
+    rows), so two compiled signatures serve every per-particle array (cold JIT: 5 dtype /
+    rank signatures took 5.6 s to compile, these two 0.7 s).
+    """
+    n = src.shape[0]
+    if n == 0:
+        return
+    word = np.uint32 if (src.dtype.itemsize * (src.size // max(n, 1))) % 4 == 0 else np.uint8
+    _permute_words(src.reshape(n, -1).view(word), perm, dst.reshape(n, -1).view(word))
 
 
 @njit(inline="always", cache=True)

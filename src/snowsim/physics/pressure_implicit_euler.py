@@ -112,10 +112,10 @@ def _quad(minv, i, x, y, z):
             + 2.0 * (minv[i, 1] * x * y + minv[i, 2] * x * z + minv[i, 4] * y * z))
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def effective_acceleration(a, minv, body, out):
     """out[i] = M_i a_i for snow particles, 0 for object particles (whose velocity the body sets)."""
-    for i in prange(a.shape[0]):
+    for i in range(a.shape[0]):
         if body[i] >= 0:
             out[i, 0] = 0.0
             out[i, 1] = 0.0
@@ -124,10 +124,10 @@ def effective_acceleration(a, minv, body, out):
             out[i, 0], out[i, 1], out[i, 2] = sym3_apply(minv, i, a[i, 0], a[i, 1], a[i, 2])
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def identity_rows(minv):
     """minv[i] = the 3x3 identity (xx, xy, xz, yy, yz, zz)."""
-    for i in prange(minv.shape[0]):
+    for i in range(minv.shape[0]):
         minv[i, 0] = 1.0
         minv[i, 1] = 0.0
         minv[i, 2] = 0.0
@@ -136,11 +136,11 @@ def identity_rows(minv):
         minv[i, 5] = 1.0
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def clamp_start(p, clamp):
     """p[i] = max(p[i], 0) when clamp (the warm-start guess must be admissible)."""
     if clamp:
-        for i in prange(p.shape[0]):
+        for i in range(p.shape[0]):
             if p[i] < 0.0:
                 p[i] = 0.0
 
@@ -208,19 +208,19 @@ class ImplicitPressure:
         return it
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def integ_add(v, a, dt):
     """v += dt a for (n, 3) arrays."""
-    for i in prange(v.shape[0]):
+    for i in range(v.shape[0]):
         v[i, 0] += dt * a[i, 0]
         v[i, 1] += dt * a[i, 1]
         v[i, 2] += dt * a[i, 2]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def gravity_acceleration(gravity, acc):
     """acc[i] = g for every particle (overwrites acc) [m/s^2]."""
-    for i in prange(acc.shape[0]):
+    for i in range(acc.shape[0]):
         acc[i, 0] = gravity[0]
         acc[i, 1] = gravity[1]
         acc[i, 2] = gravity[2]

@@ -50,10 +50,10 @@ def density_summation(x, m, nbr_start, nbr, h2, poly6_coef, rho):
         rho[i] = acc
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def equation_of_state(rho, rho0, stiffness, clamp_negative, p):
     """p[i] = k (rho_i - rho_0) [Pa], clamped at 0 when clamp_negative."""
-    for i in prange(rho.shape[0]):
+    for i in range(rho.shape[0]):
         pi = stiffness * (rho[i] - rho0)
         if clamp_negative and pi < 0.0:
             pi = 0.0

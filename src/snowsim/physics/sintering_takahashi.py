@@ -35,11 +35,11 @@ from . import FASTMATH
 
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def sintering_activity(T, t_cold, t_warm, theta):
     """theta[i] = clamp((T_i - T_cold) / (T_warm - T_cold), 0, 1)."""
     inv = 1.0 / (t_warm - t_cold)
-    for i in prange(T.shape[0]):
+    for i in range(T.shape[0]):
         theta[i] = min(max((T[i] - t_cold) * inv, 0.0), 1.0)
 
 

@@ -336,19 +336,19 @@ def restore_momentum(m, v_star, u, body):
                     u[i, c] += d[c] / mt
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def warm_guess(v_star, a_prev, dt, body, u):
     """u = v* + dt a_prev on snow rows (a_prev: the viscous acceleration of the last step), v* on objects."""
-    for i in prange(u.shape[0]):
+    for i in range(u.shape[0]):
         c = dt if body[i] < 0 else 0.0
         for k in range(3):
             u[i, k] = v_star[i, k] + c * a_prev[i, k]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def viscous_change(v_star, u, inv_dt, body, a_out):
     """a_out = (u - v*) / dt on snow rows, 0 on objects: the viscous acceleration this step applied."""
-    for i in prange(u.shape[0]):
+    for i in range(u.shape[0]):
         c = inv_dt if body[i] < 0 else 0.0
         for k in range(3):
             a_out[i, k] = (u[i, k] - v_star[i, k]) * c

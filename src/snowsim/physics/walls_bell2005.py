@@ -67,10 +67,10 @@ def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, 
                 acc[i, c] -= ft * vc / (vt * mi)
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def project_into_box(x, v, lo, hi, walled, flags):
     """Put particles beyond a walled face back on it; flags[i] = 1 where done."""
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         hit = 0
         for a in range(3):
             if walled[2 * a] != 0 and x[i, a] < lo[a]:
