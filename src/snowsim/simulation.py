@@ -5,7 +5,9 @@ Step (paper §2.6, symplectic Euler):
 1. sort particles into neighbour-grid cell order, build the neighbour list;
 2. density by summation (snow and object particles alike), pressure (explicit
    pressure solver: from this density);
-3. heat rates, eq. (9)-(10); shear rate -> effective viscosity (yield model);
+3. heat rates, eq. (9)-(10); shear rate -> effective viscosity (yield model;
+   with eta updates in the implicit viscosity solve, the eta that solve left,
+   which is that of the velocity it returned);
 4. acceleration = pressure (explicit solver) + gravity + sintering (8) + walls
    + snow-object coupling (7) (+ viscosity if explicit);
 5. adaptive time step from the CFL, force, contact (explicit contacts),
@@ -101,6 +103,13 @@ class Simulation:
         n, dt = st.n, md.dtype
         if md.implicit_pressure:
             st.permuted = st.permuted + ("p",)  # the last step's pressure is the next solve's warm start
+        # with eta updates in the implicit solve, the eta it left (that of the solved velocity, which is
+        # the next step's start velocity) is the next step's lagged eta: one velocity-gradient pass and
+        # yield-law evaluation less per step
+        self._carry_eta = md.implicit_viscosity and md.viscosity_enabled and md.eta_updates > 0
+        self._eta_current = False  # st.eta holds the eta of st.v (set by a solve that updated eta)
+        if self._carry_eta:
+            st.permuted = st.permuted + ("eta",)
         self.grid = NeighbourGrid(md.lo, md.hi, md.h, n, dt)
         self._scratch = {name: np.empty_like(getattr(st, name)) for name in st.permuted}
         self._gradv = np.zeros((n, 9), dtype=dt)
@@ -187,7 +196,7 @@ class Simulation:
             heat_rate(st.x, st.m, st.rho, st.T, st.k_cond, nbr_start, nbr, md.heat_radius, md.heat_lap_coef,
                       md.rho0, md.exposure_flat, md.exposure_lone, md.convection_rate, t_air, st.exposure, st.dTdt)
         grad_v = self._grad_w_visc if split else grad_w
-        if md.viscosity_enabled:
+        if md.viscosity_enabled and not (self._carry_eta and self._eta_current):
             velocity_gradient(st.v, nbr_start, nbr, grad_v, self._gradv)
             md.eta_kernel(self._gradv, md.mu, md.flow_index, md.yield_stress, md.regularisation, md.eta_max, st.eta)
             if md.has_bodies:
@@ -266,6 +275,7 @@ class Simulation:
                                       self._amat if md.implicit_contact else None, self._update_eta,
                                       md.eta_updates)
             self.stats.eta_updates += self._implicit.last_eta_updates
+            self._eta_current = self._implicit.last_eta_updates > 0
             self.stats.cg_iterations += it
             self.stats.cg_iterations_max = max(self.stats.cg_iterations_max, it)
             self.stats.cg_unconverged += 0 if self._implicit.last_converged else 1
