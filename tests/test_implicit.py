@@ -254,3 +254,35 @@ def test_implicit_scene_fields_are_validated(make_scene):
     with pytest.raises(snowsim.SceneError) as e:
         make_scene({"simulation": {"implicit_courant": 0.0}})
     assert "simulation.implicit_courant" in str(e.value)
+
+
+def test_carried_eta_travels_with_its_particle_and_is_the_yield_law_of_its_velocity():
+    """With eta updates in the implicit viscosity solve, the eta it leaves is the next step's lagged eta
+    (instead of one more velocity-gradient pass).  It must move with its particle through the cell
+    reorder, and it must be the yield law of the velocity it goes with: the stress eta gamma it gives
+    within 2 % of tau_0 of the one from eta recomputed from that velocity (the solve's tolerance plus
+    one step's motion of the particles), here during the box's impact (heat-drop at 0.12 s)."""
+    sim = snowsim.Simulation("heat-drop")
+    sim.advance(0.12)
+    st, md = sim.state, sim.model
+    assert sim._eta_current and "eta" in st.permuted
+    # any permutation (a random one here) moves eta with the rest of the particle's state
+    perm = np.random.default_rng(0).permutation(st.n)
+    eta0, v0 = st.eta.copy(), st.v.copy()
+    sort = sim.grid.sort
+    sim.grid.sort = lambda x: perm
+    sim._reorder()
+    np.testing.assert_array_equal(st.eta, eta0[perm])
+    np.testing.assert_array_equal(st.v, v0[perm])
+    sim.grid.sort = sort
+    sim._reorder()  # back into cell order for the neighbour search
+    carried = st.eta.copy()
+    sim._eta_current = False  # recompute eta from the velocity, as without eta updates
+    sim._forces()
+    g = sim._gradv.astype(np.float64)
+    d = np.stack([2 * g[:, 0], 2 * g[:, 4], 2 * g[:, 8], g[:, 1] + g[:, 3], g[:, 2] + g[:, 6], g[:, 5] + g[:, 7]], 1)
+    gamma = np.sqrt(0.5 * ((d[:, :3] ** 2).sum(1) + 2 * (d[:, 3:] ** 2).sum(1)))
+    snow = st.body < 0
+    assert gamma[snow].max() > 0.1  # the snow is flowing (the yield-stress transition is near 1 / m = 0.01 / s)
+    stress_error = np.abs(carried - st.eta)[snow] * gamma[snow]
+    assert stress_error.max() < 0.02 * md.yield_stress

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from snowsim.physics.neighbours_grid import NeighbourGrid
+from snowsim.physics.neighbours_grid import NeighbourGrid, permute_rows
 
 
 def brute_pairs(x, h):
@@ -46,3 +46,17 @@ def test_cell_start_brackets_each_cell():
         a, b = grid.cell_start[c], grid.cell_start[c + 1]
         assert np.all(cells[a:b] == c)
     assert grid.cell_start[-1] == 400
+
+
+@pytest.mark.parametrize("dtype, shape", [(np.float32, (37, 3)), (np.float32, (37,)), (np.int8, (37,)),
+                                          (np.int32, (37,)), (np.int64, (37,)), (np.float64, (37, 3))])
+def test_permute_rows_moves_whole_rows_of_every_dtype(dtype, shape):
+    """permute_rows copies rows as raw words or bytes: every dtype and rank must come out as a[perm]."""
+    rng = np.random.default_rng(3)
+    a = (rng.standard_normal(shape) * 1e3).astype(dtype)
+    if dtype == np.int64:
+        a = a * (1 << 40) + 7  # values whose high 32-bit word matters
+    perm = rng.permutation(shape[0])
+    out = np.zeros_like(a)
+    permute_rows(a, perm, out)
+    np.testing.assert_array_equal(out, a[perm])
