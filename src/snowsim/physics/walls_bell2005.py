@@ -21,7 +21,7 @@ the run summary; in a healthy run it stays 0.
 
 import math
 
-from numba import njit, prange
+from numba import njit
 
 
 @njit(inline="always", cache=True)
@@ -33,13 +33,13 @@ def wall_face(face, x, i, lo, hi):
     return a, -1.0, hi[a] - x[i, a]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, zeta_t, acc):
     """acc[i] += (f_n + f_d + f_u) / m_i summed over the walled faces [m/s^2].
 
     walled: shape (6,), 1 where face (x-, x+, y-, y+, z-, z+) is a wall.
     """
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         mi = m[i]
         kd = 2.0 * zeta * math.sqrt(k_r * mi)
         kt = 2.0 * zeta_t * math.sqrt(k_r * mi)
@@ -99,7 +99,7 @@ def _ghost_planes(d, h, spacing):
     return acc
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho):
     """rho[i] += density of the (virtual) snow lattice continued beyond the walled faces.
 
@@ -117,7 +117,7 @@ def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho
     within h of a wall would lack density, carry no pressure and the interior
     would have to carry their weight.
     """
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         s1 = 0.0
         s2 = 0.0
         for face in range(6):
