@@ -252,7 +252,7 @@ def operator_finish(m, u, a_visc, inv_dt, use_ac, ac, out):
         out[i, 2] = m[i] * (uz * inv_dt - a_visc[i, 2])
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def cg_init(m, v_star, inv_dt, use_ac, ac, au, pinv, body, r, z, p):
     """r = b - A u with b = m v*/dt (m C v*/dt with ``use_ac``); z = p = P r (P: ``block_preconditioner``).
     Returns (r.z, b.P b).
@@ -262,7 +262,7 @@ def cg_init(m, v_star, inv_dt, use_ac, ac, au, pinv, body, r, z, p):
     """
     rz = 0.0
     bb = 0.0
-    for i in range(r.shape[0]):
+    for i in prange(r.shape[0]):
         free = 1.0 if body[i] < 0 else 0.0
         wx, wy, wz = v_star[i, 0], v_star[i, 1], v_star[i, 2]
         if use_ac:

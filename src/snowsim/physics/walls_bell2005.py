@@ -21,7 +21,7 @@ the run summary; in a healthy run it stays 0.
 
 import math
 
-from numba import njit
+from numba import njit, prange
 
 
 @njit(inline="always", cache=True)
@@ -33,13 +33,13 @@ def wall_face(face, x, i, lo, hi):
     return a, -1.0, hi[a] - x[i, a]
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, zeta_t, acc):
     """acc[i] += (f_n + f_d + f_u) / m_i summed over the walled faces [m/s^2].
 
     walled: shape (6,), 1 where face (x-, x+, y-, y+, z-, z+) is a wall.
     """
-    for i in range(x.shape[0]):
+    for i in prange(x.shape[0]):
         mi = m[i]
         kd = 2.0 * zeta * math.sqrt(k_r * mi)
         kt = 2.0 * zeta_t * math.sqrt(k_r * mi)
