@@ -79,8 +79,18 @@ def bonded_components(x, v, body, n_bodies, d, u_tol, lo, hi, walled, s):
         cy[i] = min(max(int(math.floor((x[i, 1] - lo[1]) / d)) + 1, 0), ny - 1)
         cz[i] = min(max(int(math.floor((x[i, 2] - lo[2]) / d)) + 1, 0), nz - 1)
         key[i] = (cx[i] * ny + cy[i]) * nz + cz[i]
-    order = np.argsort(key)
-    skey = key[order]
+    # counting sort by cell: particles of cell c are order[start[c]:start[c + 1]] (an argsort and
+    # a binary search per cell column took 3.2x as long: 9.2 against 2.9 ms on stomp)
+    start = np.zeros(nx * ny * nz + 1, np.int64)
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for c in range(nx * ny * nz):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        order[fill[key[i]]] = i
+        fill[key[i]] += 1
     d2 = d * d
     u2 = u_tol * u_tol
     for i in range(n):
@@ -102,9 +112,7 @@ def bonded_components(x, v, body, n_bodies, d, u_tol, lo, hi, walled, s):
                     continue
                 k0 = (kx * ny + ky) * nz + max(cz[i] - 1, 0)
                 k1 = (kx * ny + ky) * nz + min(cz[i] + 1, nz - 1)
-                a0 = np.searchsorted(skey, k0)
-                a1 = np.searchsorted(skey, k1 + 1)
-                for a in range(a0, a1):
+                for a in range(start[k0], start[k1 + 1]):
                     j = order[a]
                     if j == i or (body[j] < 0 and j < i):
                         continue  # snow-snow pairs once; snow-object pairs from the snow side
