@@ -85,7 +85,8 @@ def body_wrench(x, body, f, X, damp, use_damp, force, torque, d6):
 
     D_i: damp[i] (xx, xy, xz, yy, yz, zz); J_i = [I, -[r_i]x] maps the body's (V, omega) to the
     particle velocity V + omega x r_i, so J^T D J = [[D, -D [r]x], [[r]x D, -[r]x D [r]x]].
-    One serial pass in float64 (a few object particles per snow particle: microseconds).
+    One serial pass over the particles in float64, skipping the snow (20 us a step on heat-drop);
+    d6 is summed for every body, ``advance`` uses it for the dynamic ones.
     """
     force[:] = 0.0
     torque[:] = 0.0

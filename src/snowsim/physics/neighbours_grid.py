@@ -101,7 +101,7 @@ def permute_rows(src, perm, dst):
     n = src.shape[0]
     if n == 0:
         return
-    word = np.uint32 if (src.dtype.itemsize * (src.size // max(n, 1))) % 4 == 0 else np.uint8
+    word = np.uint32 if (src.dtype.itemsize * (src.size // n)) % 4 == 0 else np.uint8
     _permute_words(src.reshape(n, -1).view(word), perm, dst.reshape(n, -1).view(word))
 
 
