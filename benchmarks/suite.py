@@ -7,7 +7,10 @@ Every measurement runs in a fresh process (``python benchmarks/suite.py --child 
 peak memory and start-up are per case:
 
 * scenes ``heat-drop`` and ``stomp``: JIT warmed by the first ``--warm`` simulated seconds,
-  then the median over ``--reps`` windows of steps/s, particle-steps/s, wall s per simulated s;
+  then the median over ``--reps`` windows of steps/s, particle-steps/s, wall s per simulated s
+  (quiet phases: 0.3-0.55 s, 0.6-0.85 s);
+* the same scenes' first simulated second, impacts included, timed from the end of the first
+  step as SPlisHSPlasH's runs are (median of ``--reps`` fresh processes): what a user waits for;
 * snow blocks of n^3 particles (33^3 = 35,937; 65^3 = 274,625; 100^3 = 1,000,000), full
   model (heat and sintering on): warm-up steps, then the median over ``--reps`` batches;
 * cold JIT: time from process start to the end of the first step of a small block with an
@@ -16,7 +19,8 @@ peak memory and start-up are per case:
 * peak memory per particle: the child's peak resident set size / particles;
 * with ``--splish VENV`` (made by ``../shared/peers/setup.sh``): SPlisHSPlasH 2.19 in the same run -
   ``restbox`` and ``pushsphere`` with DFSPH against ``heat-drop`` and ``stomp`` (wall s per simulated
-  s), and a WCSPH dam break of about the first block's size against that block (particle-steps/s);
+  s; against both the windows and the first second), and a WCSPH dam break of about the first
+  block's size against that block (particle-steps/s);
   the ratios are reported.
 
 Results go to ``--out`` as JSON (one record per case, with the machine's CPU count) and are
@@ -44,7 +48,20 @@ T_START = time.perf_counter()
 def _child(args) -> dict:
     import snowsim
 
-    if args.case == "scene":
+    if args.case == "run":  # the first args.duration simulated seconds, from the end of the first step
+        sim = snowsim.Simulation(snowsim.load_scene(args.name))
+        sim.step()
+        first_step = time.perf_counter() - T_START
+        t0, s0 = sim.state.time, sim.stats.steps
+        t = time.perf_counter()
+        sim.advance(args.duration - t0)
+        wall = time.perf_counter() - t
+        steps = sim.stats.steps - s0
+        n = sim.state.n
+        rec = {"steps_per_s": steps / wall, "particle_steps_per_s": steps / wall * n,
+               "wall_s_per_sim_s": wall / (args.duration - t0), "dt_mean_s": (args.duration - t0) / steps,
+               "simulated_s": args.duration - t0}
+    elif args.case == "scene":
         sim = snowsim.Simulation(snowsim.load_scene(args.name))
         sim.step()
         first_step = time.perf_counter() - T_START
@@ -106,7 +123,8 @@ def main():
     ap.add_argument("--peers", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "peers",
                     help="folder of splish_bench.py")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--case", choices=["scene", "block"], help=argparse.SUPPRESS)
+    ap.add_argument("--case", choices=["scene", "run", "block"], help=argparse.SUPPRESS)
+    ap.add_argument("--duration", type=float, default=1.0, help=argparse.SUPPRESS)
     ap.add_argument("--name", help=argparse.SUPPRESS)
     ap.add_argument("--n", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--warm", type=float, default=0.3, help=argparse.SUPPRESS)
@@ -142,6 +160,12 @@ def main():
         window = 0.02 if a.quick else 0.05
         record(scene, _spawn(["--case", "scene", "--name", scene, "--warm", str(0.05 if a.quick else warm),
                               "--window", str(window), "--reps", str(a.reps)]))
+    for scene in ("heat-drop", "stomp"):  # median of fresh processes, as SPlisHSPlasH's runs
+        duration = 0.1 if a.quick else 1.0
+        recs = [_spawn(["--case", "run", "--name", scene, "--duration", str(duration)]) for _ in range(a.reps)]
+        rec = dict(sorted(recs, key=lambda r: r["wall_s_per_sim_s"])[len(recs) // 2])
+        rec["wall_s_per_sim_s_all"] = [r["wall_s_per_sim_s"] for r in recs]
+        record(f"{scene} first {duration:g} s", rec)
     for n in a.blocks:
         steps = 2 if a.quick else max(3, int(2e6 / n**3))  # about 2 M particle-steps a batch
         record(f"block {n}^3", _spawn(["--case", "block", "--n", str(n), "--steps", str(steps),
@@ -183,13 +207,19 @@ def splish_comparison(a, results: dict, record) -> list:
         peer = _splish(a, ["--scene", scene, "--n", *n.split(), "--method", "dfsph", "--stop", "1.0",
                            "--reps", str(a.reps)])
         mine = by_case[ours]
+        first = next((c for k, c in by_case.items() if k.startswith(f"{ours} first")), None)
         rows.append({"snowsim": ours, "splish": f"{scene} dfsph", "splish_particles": peer["N"],
                      "splish_wall_s_per_sim_s": peer["wall_per_sim_s"], "splish_steps_per_s": peer["steps_per_wall_s"],
                      "snowsim_wall_s_per_sim_s": mine["wall_s_per_sim_s"],
                      "ratio_wall_s_per_sim_s": mine["wall_s_per_sim_s"] / peer["wall_per_sim_s"]})
+        if first is not None:
+            rows[-1].update(snowsim_first_wall_s_per_sim_s=first["wall_s_per_sim_s"],
+                            ratio_first_wall_s_per_sim_s=first["wall_s_per_sim_s"] / peer["wall_per_sim_s"])
         print(f"{scene + ' dfsph':>22}: {peer['N']:>9,} particles  {peer['steps_per_wall_s']:8.1f} steps/s  "
               f"{peer['wall_per_sim_s']:7.2f} wall s / sim s  -> snowsim {ours} is "
-              f"{rows[-1]['ratio_wall_s_per_sim_s']:.1f}x the wall time", flush=True)
+              f"{rows[-1]['ratio_wall_s_per_sim_s']:.1f}x the wall time (quiet window)"
+              + (f", {rows[-1]['ratio_first_wall_s_per_sim_s']:.1f}x over its first second" if first else ""),
+              flush=True)
     if a.blocks:
         n = a.blocks[0]
         mine = by_case[f"block {n}^3"]
@@ -217,7 +247,7 @@ def plot(results: dict, path: Path):
     blocks = [c for c in cases if c["case"].startswith("block")]
     ax.plot([c["particles"] for c in blocks], [c["particle_steps_per_s"] for c in blocks], "o-", label="snow block")
     for c in cases:
-        if not c["case"].startswith("block"):
+        if not c["case"].startswith("block") and " first " not in c["case"]:  # the windows, not the first second
             ax.plot(c["particles"], c["particle_steps_per_s"], "s", label=c["case"])
     ax.set_xscale("log")
     ax.set_yscale("log")
