@@ -60,3 +60,12 @@ def test_permute_rows_moves_whole_rows_of_every_dtype(dtype, shape):
     out = np.zeros_like(a)
     permute_rows(a, perm, out)
     np.testing.assert_array_equal(out, a[perm])
+
+
+def test_permute_rows_refuses_a_strided_array():
+    """The raw-word copy works on C-contiguous rows; a strided view must be refused, not silently copied."""
+    a = np.zeros((10, 6), np.float32)
+    with pytest.raises(ValueError, match="C-contiguous"):
+        permute_rows(a, np.arange(10), np.zeros((10, 6), np.float32)[:, ::2])
+    with pytest.raises(ValueError, match="C-contiguous"):
+        permute_rows(a[:, ::2], np.arange(10), np.zeros((10, 3), np.float32))

@@ -98,6 +98,8 @@ def permute_rows(src, perm, dst):
     rows), so two compiled signatures serve every per-particle array (cold JIT: 5 dtype /
     rank signatures took 5.6 s to compile, these two 0.7 s).
     """
+    if not (src.flags.c_contiguous and dst.flags.c_contiguous):  # a reshaped view of one would be a copy
+        raise ValueError("permute_rows needs C-contiguous arrays (per-particle state arrays are)")
     n = src.shape[0]
     if n == 0:
         return
