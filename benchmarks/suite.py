@@ -9,8 +9,9 @@ peak memory and start-up are per case:
 * scenes ``heat-drop`` and ``stomp``: JIT warmed by the first ``--warm`` simulated seconds,
   then the median over ``--reps`` windows of steps/s, particle-steps/s, wall s per simulated s
   (quiet phases: 0.3-0.55 s, 0.6-0.85 s);
-* the same scenes' first simulated second, impacts included, timed from the end of the first
-  step as SPlisHSPlasH's runs are (median of ``--reps`` fresh processes): what a user waits for;
+* the same scenes' first ``--run-seconds`` simulated seconds (default 1; 2 runs both scenes to their
+  end), impacts included, timed from the end of the first step as SPlisHSPlasH's runs are (median
+  of ``--reps`` fresh processes; SPlisHSPlasH runs as long): what a user waits for;
 * snow blocks of n^3 particles (33^3 = 35,937; 65^3 = 274,625; 100^3 = 1,000,000), full
   model (heat and sintering on): warm-up steps, then the median over ``--reps`` batches;
 * cold JIT: time from process start to the end of the first step of a small block with an
@@ -19,7 +20,7 @@ peak memory and start-up are per case:
 * peak memory per particle: the child's peak resident set size / particles;
 * with ``--splish VENV`` (made by ``../shared/peers/setup.sh``): SPlisHSPlasH 2.19 in the same run -
   ``restbox`` and ``pushsphere`` with DFSPH against ``heat-drop`` and ``stomp`` (wall s per simulated
-  s; against both the windows and the first second), and a WCSPH dam break of about the first
+  s; against both the windows and the whole-run case), and a WCSPH dam break of about the first
   block's size against that block (particle-steps/s);
   the ratios are reported.
 
@@ -118,6 +119,9 @@ def main():
     ap.add_argument("--blocks", type=int, nargs="*", default=[33, 65, 100], help="block sides n (n^3 particles)")
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run of the suite)")
+    ap.add_argument("--run-seconds", type=float, default=1.0,
+                    help="simulated seconds of each paper scene's whole-run case (and of SPlisHSPlasH's runs); "
+                         "2 covers both scenes to their end")
     ap.add_argument("--plot", type=Path, help="also write a PNG of particle-steps/s against particle count")
     ap.add_argument("--splish", type=Path, help="SPlisHSPlasH venv (../shared/peers/setup.sh): compare in the same run")
     ap.add_argument("--peers", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "peers",
@@ -135,6 +139,8 @@ def main():
     if a.child:
         print(json.dumps(_child(a)))
         return
+    if a.quick:
+        a.run_seconds = min(a.run_seconds, 0.1)
 
     results = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                            "platform": platform.platform()}, "cases": []}
@@ -161,7 +167,7 @@ def main():
         record(scene, _spawn(["--case", "scene", "--name", scene, "--warm", str(0.05 if a.quick else warm),
                               "--window", str(window), "--reps", str(a.reps)]))
     for scene in ("heat-drop", "stomp"):  # median of fresh processes, as SPlisHSPlasH's runs
-        duration = 0.1 if a.quick else 1.0
+        duration = a.run_seconds
         recs = [_spawn(["--case", "run", "--name", scene, "--duration", str(duration)]) for _ in range(a.reps)]
         rec = dict(sorted(recs, key=lambda r: r["wall_s_per_sim_s"])[len(recs) // 2])
         rec["wall_s_per_sim_s_all"] = [r["wall_s_per_sim_s"] for r in recs]
@@ -204,7 +210,7 @@ def splish_comparison(a, results: dict, record) -> list:
     by_case = {c["case"]: c for c in results["cases"]}
     rows = []
     for ours, scene, n in (("heat-drop", "restbox", "16 8 16"), ("stomp", "pushsphere", "16 16 16")):
-        peer = _splish(a, ["--scene", scene, "--n", *n.split(), "--method", "dfsph", "--stop", "1.0",
+        peer = _splish(a, ["--scene", scene, "--n", *n.split(), "--method", "dfsph", "--stop", f"{a.run_seconds:g}",
                            "--reps", str(a.reps)])
         mine = by_case[ours]
         first = next((c for k, c in by_case.items() if k.startswith(f"{ours} first")), None)
@@ -218,7 +224,7 @@ def splish_comparison(a, results: dict, record) -> list:
         print(f"{scene + ' dfsph':>22}: {peer['N']:>9,} particles  {peer['steps_per_wall_s']:8.1f} steps/s  "
               f"{peer['wall_per_sim_s']:7.2f} wall s / sim s  -> snowsim {ours} is "
               f"{rows[-1]['ratio_wall_s_per_sim_s']:.1f}x the wall time (quiet window)"
-              + (f", {rows[-1]['ratio_first_wall_s_per_sim_s']:.1f}x over its first second" if first else ""),
+              + (f", {rows[-1]['ratio_first_wall_s_per_sim_s']:.1f}x over its first {a.run_seconds:g} s" if first else ""),
               flush=True)
     if a.blocks:
         n = a.blocks[0]
