@@ -20,7 +20,8 @@ peak memory and start-up are per case:
 * peak memory per particle: the child's peak resident set size / particles;
 * with ``--splish VENV`` (made by ``../shared/peers/setup.sh``): SPlisHSPlasH 2.19 in the same run -
   ``restbox`` and ``pushsphere`` with DFSPH against ``heat-drop`` and ``stomp`` (wall s per simulated
-  s; against both the windows and the whole-run case), and a WCSPH dam break of about the first
+  s; against both the windows and the whole-run case, one SPlisHSPlasH process right after each
+  of snowsim's whole-run processes and the ratio the median of those pairs), and a WCSPH dam break of about the first
   block's size against that block (particle-steps/s);
   the ratios are reported.
 
@@ -166,18 +167,26 @@ def main():
         window = 0.02 if a.quick else 0.05
         record(scene, _spawn(["--case", "scene", "--name", scene, "--warm", str(0.05 if a.quick else warm),
                               "--window", str(window), "--reps", str(a.reps)]))
+    peers = {}  # scene -> SPlisHSPlasH runs, each made right after one of snowsim's (pairs share the hour)
     for scene in ("heat-drop", "stomp"):  # median of fresh processes, as SPlisHSPlasH's runs
         duration = a.run_seconds
-        recs = [_spawn(["--case", "run", "--name", scene, "--duration", str(duration)]) for _ in range(a.reps)]
-        rec = dict(sorted(recs, key=lambda r: r["wall_s_per_sim_s"])[len(recs) // 2])
+        recs = []
+        for _ in range(a.reps):
+            recs.append(_spawn(["--case", "run", "--name", scene, "--duration", str(duration)]))
+            if a.splish:
+                peers.setdefault(scene, []).append(_splish(a, [*PEER_SCENES[scene], "--stop", f"{duration:g}",
+                                                               "--reps", "1"]))
+        rec = _median_of(recs, "wall_s_per_sim_s")
         rec["wall_s_per_sim_s_all"] = [r["wall_s_per_sim_s"] for r in recs]
+        if a.splish:
+            rec["splish_wall_s_per_sim_s_all"] = [p["wall_per_sim_s"] for p in peers[scene]]
         record(f"{scene} first {duration:g} s", rec)
     for n in a.blocks:
         steps = 2 if a.quick else max(3, int(2e6 / n**3))  # about 2 M particle-steps a batch
         record(f"block {n}^3", _spawn(["--case", "block", "--n", str(n), "--steps", str(steps),
                                        "--reps", str(a.reps), "--settle", "2"]))
     if a.splish:
-        results["splish"] = splish_comparison(a, results, record)
+        results["splish"] = splish_comparison(a, results, peers, record)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"results: {a.out}")
@@ -205,13 +214,28 @@ def _splish(a, argv: list[str]) -> dict:
     return out
 
 
-def splish_comparison(a, results: dict, record) -> list:
-    """SPlisHSPlasH cases beside the snowsim ones measured above; ratios snowsim / SPlisHSPlasH."""
+# SPlisHSPlasH's scene comparable to each paper scene (../shared/peers/splish_scenes.py), DFSPH
+PEER_SCENES = {"heat-drop": ["--scene", "restbox", "--n", "16", "8", "16", "--method", "dfsph"],
+               "stomp": ["--scene", "pushsphere", "--n", "16", "16", "16", "--method", "dfsph"]}
+
+
+def _median_of(runs: list[dict], key: str) -> dict:
+    """The run with the median value of key (an odd count: the middle one)."""
+    return dict(sorted(runs, key=lambda r: r[key])[len(runs) // 2])
+
+
+def splish_comparison(a, results: dict, peers: dict, record) -> list:
+    """SPlisHSPlasH cases beside the snowsim ones measured above; ratios snowsim / SPlisHSPlasH.
+
+    peers: the SPlisHSPlasH runs made between snowsim's whole-run processes (one after each); the
+    wall-time ratio of the whole run is the median of those pairs' ratios, each pair measured
+    within a minute, so a change of the machine's speed between the two programs' runs matters less.
+    """
     by_case = {c["case"]: c for c in results["cases"]}
     rows = []
-    for ours, scene, n in (("heat-drop", "restbox", "16 8 16"), ("stomp", "pushsphere", "16 16 16")):
-        peer = _splish(a, ["--scene", scene, "--n", *n.split(), "--method", "dfsph", "--stop", f"{a.run_seconds:g}",
-                           "--reps", str(a.reps)])
+    for ours in ("heat-drop", "stomp"):
+        scene = PEER_SCENES[ours][1]
+        peer = _median_of(peers[ours], "wall_per_sim_s")
         mine = by_case[ours]
         first = next((c for k, c in by_case.items() if k.startswith(f"{ours} first")), None)
         rows.append({"snowsim": ours, "splish": f"{scene} dfsph", "splish_particles": peer["N"],
@@ -220,9 +244,10 @@ def splish_comparison(a, results: dict, record) -> list:
                      "snowsim_wall_s_per_sim_s": mine["wall_s_per_sim_s"],
                      "ratio_wall_s_per_sim_s": mine["wall_s_per_sim_s"] / peer["wall_per_sim_s"]})
         if first is not None:
+            pairs = [w / p["wall_per_sim_s"] for w, p in zip(first["wall_s_per_sim_s_all"], peers[ours])]
             # per step (steps/s) and per time step (mean dt): where the wall-time ratio comes from
             rows[-1].update(snowsim_first_wall_s_per_sim_s=first["wall_s_per_sim_s"],
-                            ratio_first_wall_s_per_sim_s=first["wall_s_per_sim_s"] / peer["wall_per_sim_s"],
+                            ratio_first_wall_s_per_sim_s=statistics.median(pairs), ratio_first_pairs=pairs,
                             snowsim_first_steps_per_s=first["steps_per_s"], snowsim_first_dt_mean_s=first["dt_mean_s"],
                             ratio_first_steps_per_s=first["steps_per_s"] / peer["steps_per_wall_s"])
         print(f"{scene + ' dfsph':>22}: {peer['N']:>9,} particles  {peer['steps_per_wall_s']:8.1f} steps/s  "
