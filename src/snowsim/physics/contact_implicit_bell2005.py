@@ -105,7 +105,8 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
         for face in range(6):
             if walled[face] == 0:
                 continue
-            a, sign, d = wall_face(face, x, i, lo, hi)
+            a = face // 2
+            sign, d = wall_face(face, x[i, a], lo[a], hi[a])
             ov = radius - d
             if ov <= 0.0:
                 continue

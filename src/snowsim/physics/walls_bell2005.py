@@ -25,12 +25,17 @@ from numba import njit, prange
 
 
 @njit(inline="always", cache=True)
-def wall_face(face, x, i, lo, hi):
-    """(axis, inward normal sign, distance) of particle i to face 0..5 (x-, x+, y-, y+, z-, z+)."""
-    a = face // 2
+def wall_face(face, xa, lo_a, hi_a):
+    """(inward normal sign, distance [m]) of a particle to face 0..5 (x-, x+, y-, y+, z-, z+).
+
+    xa, lo_a, hi_a: the particle's coordinate and the box's bounds along the face's axis
+    ``face // 2``.  Scalars, not the arrays: with the arrays passed in, this helper made the
+    serial wall loop 20x and the parallel one 2x slower (measured; Numba's array reference
+    counting around the inlined call), although it computes the same.
+    """
     if face % 2 == 0:
-        return a, 1.0, x[i, a] - lo[a]
-    return a, -1.0, hi[a] - x[i, a]
+        return 1.0, xa - lo_a
+    return -1.0, hi_a - xa
 
 
 @njit(parallel=True, cache=True)
@@ -46,7 +51,8 @@ def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, 
         for face in range(6):
             if walled[face] == 0:
                 continue
-            a, sign, d = wall_face(face, x, i, lo, hi)
+            a = face // 2
+            sign, d = wall_face(face, x[i, a], lo[a], hi[a])
             xi = radius - d
             if xi <= 0.0:
                 continue
