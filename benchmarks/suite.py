@@ -10,8 +10,9 @@ peak memory and start-up are per case:
   then the median over ``--reps`` windows of steps/s, particle-steps/s, wall s per simulated s
   (quiet phases: 0.3-0.55 s, 0.6-0.85 s);
 * the same scenes' first ``--run-seconds`` simulated seconds (default 1; 2 runs both scenes to their
-  end), impacts included, timed from the end of the first step as SPlisHSPlasH's runs are (median
-  of ``--reps`` fresh processes; SPlisHSPlasH runs as long): what a user waits for;
+  end), impacts included, stepped to each frame time of the scene's fps as ``snowsim run`` is (no
+  output), timed from the end of the first step as SPlisHSPlasH's runs are (median of ``--reps``
+  fresh processes; SPlisHSPlasH runs as long): what a user waits for;
 * snow blocks of n^3 particles (33^3 = 35,937; 65^3 = 274,625; 100^3 = 1,000,000), full
   model (heat and sintering on): warm-up steps, then the median over ``--reps`` batches;
 * cold JIT: time from process start to the end of the first step of a small block with an
@@ -52,11 +53,16 @@ def _child(args) -> dict:
 
     if args.case == "run":  # the first args.duration simulated seconds, from the end of the first step
         sim = snowsim.Simulation(snowsim.load_scene(args.name))
-        sim.step()
+        fps = sim.model.fps
+        sim.step(1.0 / fps)
         first_step = time.perf_counter() - T_START
         t0, s0 = sim.state.time, sim.stats.steps
         t = time.perf_counter()
-        sim.advance(args.duration - t0)
+        k = 1  # to each frame time in turn, as `snowsim run` does (the frames clip the steps), no output
+        while sim.state.time < args.duration - 1e-12:
+            if k / fps > sim.state.time:
+                sim.advance(min(k / fps, args.duration) - sim.state.time)
+            k += 1
         wall = time.perf_counter() - t
         steps = sim.stats.steps - s0
         n = sim.state.n

@@ -236,7 +236,9 @@ def test_implicit_column_is_hydrostatic_at_four_times_the_explicit_step(implicit
     sim = implicit_column
     md, st, s = sim.model, sim.state, sim.stats
     assert md.implicit_courant == 1.5  # the default
-    assert s.dt_max == pytest.approx(1.5 * md.h / md.sound_speed, rel=1e-9)
+    limit = 1.5 * md.h / md.sound_speed
+    # the steps are the acoustic limit, equalised to land on the end time (so a little shorter)
+    assert limit * 0.99 < s.dt_max <= limit * (1.0 + 1e-6)
     assert s.limiter_counts.get("acoustic", 0) > 0.9 * s.steps
     assert s.pressure_unconverged == 0
     assert sim.mean_slope * sim.mean_moment == pytest.approx(-md.rho0 * G, rel=0.10)

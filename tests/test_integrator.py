@@ -38,3 +38,22 @@ def test_free_fall_matches_closed_form(make_scene):
     exact = z0 - 0.5 * 9.81 * t * t
     assert sim.state.x[0, 2] == pytest.approx(exact, abs=0.5 * 9.81 * t * sim.stats.dt_max * 1.01)
     assert sim.state.v[0, 2] == pytest.approx(-9.81 * t, rel=1e-9)
+
+
+def test_steps_to_a_frame_time_are_equal_and_within_the_limit(make_scene):
+    """Stepping to a frame time t_f takes k = ceil((t_f - t) / dt_limit) equal steps of (t_f - t) / k,
+    none above the limit, instead of full steps and a short remainder (an abrupt change of dt that sets
+    the implicit solves back).  A lone falling particle with dt_max = 0.2 ms below its CFL limit
+    (0.4 h / c = 0.4 ms): the limit is dt_max throughout."""
+    sc = make_scene({"simulation": {"dt_max": 2e-4, "precision": "float64"}, "domain": {"walls": []},
+                     "regions": [{"shape": "box", "min": [0.1, 0.1, 0.15], "max": [0.11, 0.11, 0.16]}]})
+    sim = snowsim.Simulation(sc)
+    frame = 1.0 / 60.0  # 83.3 steps of the limit: 84 steps of 0.1984 ms, not 83 of 0.2 ms and one of 0.067 ms
+    dts = []
+    while sim.state.time < frame - 1e-15:
+        dts.append(sim.step(frame))
+    assert len(dts) == 84
+    assert max(dts) <= 2e-4 * (1.0 + 1e-6)
+    assert max(dts) - min(dts) < 1e-15
+    assert sim.state.time == pytest.approx(frame, abs=1e-15)
+    assert sim.stats.limiter_counts == {"dt_max": 83, "frame": 1}

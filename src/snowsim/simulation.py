@@ -243,8 +243,12 @@ class Simulation:
         remaining = t_limit - st.time
         if remaining < dt * 1.000001:
             dt, limiter = remaining, "frame"
-        elif remaining < 2.0 * dt:
-            dt = 0.5 * remaining  # split the remainder evenly instead of a sliver step
+        elif math.isfinite(remaining):
+            # equal steps to t_limit (a frame time) instead of full steps and a short remainder: an
+            # abrupt change of dt (1.5 -> 0.83 -> 1.5 ms at 60 fps) set the implicit solves back by
+            # 10-20 CG iterations and 3-5 pressure sweeps each time, 60 % more CG work in a framed
+            # heat-drop run (docs/performance.md, "Frame times and the time step")
+            dt = remaining / math.ceil(remaining / (dt * 1.000001))
         return dt, limiter
 
     def step(self, t_limit: float = math.inf) -> float:
