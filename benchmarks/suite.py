@@ -10,9 +10,10 @@ peak memory and start-up are per case:
   then the median over ``--reps`` windows of steps/s, particle-steps/s, wall s per simulated s
   (quiet phases: 0.3-0.55 s, 0.6-0.85 s);
 * the same scenes' first ``--run-seconds`` simulated seconds (default 1; 2 runs both scenes to their
-  end), impacts included, stepped to each frame time of the scene's fps as ``snowsim run`` is (no
-  output), timed from the end of the first step as SPlisHSPlasH's runs are (median of ``--reps``
-  fresh processes; SPlisHSPlasH runs as long): what a user waits for;
+  end), impacts included, run as ``snowsim run`` runs them (``Simulation.run``: steps to each frame
+  time of the scene's fps, adhesion metrics per frame) but without writing frames, timed from the
+  end of the first step as SPlisHSPlasH's runs are (median of ``--reps`` fresh processes;
+  SPlisHSPlasH runs as long): what a user waits for;
 * snow blocks of n^3 particles (33^3 = 35,937; 65^3 = 274,625; 100^3 = 1,000,000), full
   model (heat and sintering on): warm-up steps, then the median over ``--reps`` batches;
 * cold JIT: time from process start to the end of the first step of a small block with an
@@ -22,9 +23,9 @@ peak memory and start-up are per case:
 * with ``--splish VENV`` (made by ``../shared/peers/setup.sh``): SPlisHSPlasH 2.19 in the same run -
   ``restbox`` and ``pushsphere`` with DFSPH against ``heat-drop`` and ``stomp`` (wall s per simulated
   s; against both the windows and the whole-run case, one SPlisHSPlasH process right after each
-  of snowsim's whole-run processes and the ratio the median of those pairs), and a WCSPH dam break of about the first
-  block's size against that block (particle-steps/s);
-  the ratios are reported.
+  of snowsim's whole-run processes and the ratio the median of those pairs), and a WCSPH dam
+  break of about the first block's size against that block (particle-steps/s); the ratios are
+  reported.
 
 Results go to ``--out`` as JSON (one record per case, with the machine's CPU count) and are
 summarised on stdout; ``--plot FILE`` also draws particle-steps/s against particle count
@@ -58,11 +59,7 @@ def _child(args) -> dict:
         first_step = time.perf_counter() - T_START
         t0, s0 = sim.state.time, sim.stats.steps
         t = time.perf_counter()
-        k = 1  # to each frame time in turn, as `snowsim run` does (the frames clip the steps), no output
-        while sim.state.time < args.duration - 1e-12:
-            if k / fps > sim.state.time:
-                sim.advance(min(k / fps, args.duration) - sim.state.time)
-            k += 1
+        sim.run(None, progress=False, duration=args.duration)  # to each frame time, metrics, no output
         wall = time.perf_counter() - t
         steps = sim.stats.steps - s0
         n = sim.state.n
