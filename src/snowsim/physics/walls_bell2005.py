@@ -30,8 +30,9 @@ def wall_face(face, xa, lo_a, hi_a):
 
     xa, lo_a, hi_a: the particle's coordinate and the box's bounds along the face's axis
     ``face // 2``.  Scalars, not the arrays: with the arrays passed in, this helper made the
-    serial wall loop 20x and the parallel one 2x slower (measured; Numba's array reference
-    counting around the inlined call), although it computes the same.
+    serial wall loop 20x and the parallel one 2x slower, although it computes the same
+    (measured; the cause lies in how Numba compiles the inlined call, not found in detail —
+    ``pair_contact``, which also takes arrays, showed no such cost).
     """
     if face % 2 == 0:
         return 1.0, xa - lo_a
