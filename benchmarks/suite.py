@@ -240,25 +240,24 @@ def splish_comparison(a, results: dict, peers: dict, record) -> list:
         scene = PEER_SCENES[ours][1]
         peer = _median_of(peers[ours], "wall_per_sim_s")
         mine = by_case[ours]
-        first = next((c for k, c in by_case.items() if k.startswith(f"{ours} first")), None)
+        first = by_case[f"{ours} first {a.run_seconds:g} s"]  # its processes alternated with peers[ours]
+        pairs = [w / p["wall_per_sim_s"] for w, p in zip(first["wall_s_per_sim_s_all"], peers[ours])]
+        # per step (steps/s) and per time step (mean dt): where the wall-time ratio comes from
         rows.append({"snowsim": ours, "splish": f"{scene} dfsph", "splish_particles": peer["N"],
                      "splish_wall_s_per_sim_s": peer["wall_per_sim_s"], "splish_steps_per_s": peer["steps_per_wall_s"],
                      "splish_dt_mean_s": peer["dt_mean"],
                      "snowsim_wall_s_per_sim_s": mine["wall_s_per_sim_s"],
-                     "ratio_wall_s_per_sim_s": mine["wall_s_per_sim_s"] / peer["wall_per_sim_s"]})
-        if first is not None:
-            pairs = [w / p["wall_per_sim_s"] for w, p in zip(first["wall_s_per_sim_s_all"], peers[ours])]
-            # per step (steps/s) and per time step (mean dt): where the wall-time ratio comes from
-            rows[-1].update(snowsim_first_wall_s_per_sim_s=first["wall_s_per_sim_s"],
-                            ratio_first_wall_s_per_sim_s=statistics.median(pairs), ratio_first_pairs=pairs,
-                            snowsim_first_steps_per_s=first["steps_per_s"], snowsim_first_dt_mean_s=first["dt_mean_s"],
-                            ratio_first_steps_per_s=first["steps_per_s"] / peer["steps_per_wall_s"])
+                     "ratio_wall_s_per_sim_s": mine["wall_s_per_sim_s"] / peer["wall_per_sim_s"],
+                     "snowsim_first_wall_s_per_sim_s": first["wall_s_per_sim_s"],
+                     "ratio_first_wall_s_per_sim_s": statistics.median(pairs), "ratio_first_pairs": pairs,
+                     "snowsim_first_steps_per_s": first["steps_per_s"], "snowsim_first_dt_mean_s": first["dt_mean_s"],
+                     "ratio_first_steps_per_s": first["steps_per_s"] / peer["steps_per_wall_s"]})
         print(f"{scene + ' dfsph':>22}: {peer['N']:>9,} particles  {peer['steps_per_wall_s']:8.1f} steps/s  "
               f"{peer['wall_per_sim_s']:7.2f} wall s / sim s  -> snowsim {ours} is "
-              f"{rows[-1]['ratio_wall_s_per_sim_s']:.1f}x the wall time (quiet window)"
-              + (f", {rows[-1]['ratio_first_wall_s_per_sim_s']:.1f}x over its first {a.run_seconds:g} s"
-                 f" ({rows[-1]['ratio_first_steps_per_s']:.2f}x the steps/s at "
-                 f"{first['dt_mean_s'] * 1e3:.2f} ms against {peer['dt_mean'] * 1e3:.2f} ms steps)" if first else ""),
+              f"{rows[-1]['ratio_wall_s_per_sim_s']:.1f}x the wall time (quiet window), "
+              f"{rows[-1]['ratio_first_wall_s_per_sim_s']:.1f}x over its first {a.run_seconds:g} s "
+              f"({rows[-1]['ratio_first_steps_per_s']:.2f}x the steps/s at "
+              f"{first['dt_mean_s'] * 1e3:.2f} ms against {peer['dt_mean'] * 1e3:.2f} ms steps)",
               flush=True)
     if a.blocks:
         n = a.blocks[0]
