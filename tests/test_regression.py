@@ -1,0 +1,116 @@
+"""Bit-identity guard: every built-in scene, run for a few frames, gives the frames stored here.
+
+A refactor that is meant to change no arithmetic (moving code, new module
+boundaries, launchers replaced) must leave every frame bit-identical at the
+same thread count.  The stored values are SHA-256 hashes of every array of
+every frame file and of ``metrics.csv``, keyed by the Numba thread count and
+the host CPU (``llvmlite``'s name for it): the neighbour-pair kernels use
+fast-math reassociation and parallel reductions, so the last bits depend on
+both.  On a machine or thread count with no stored hashes the frames are
+compared with coarse checksums instead (sum of |a| per array, relative 1e-3:
+a few frames of float32 arithmetic done in another order move them by about
+1e-6), which still catches a changed force or step.
+
+After a change that is *meant* to alter results, regenerate (and say why in
+the commit):  ``python tests/test_regression.py --update``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DATA = Path(__file__).parent / "data" / "regression.json"
+
+FRAMES = {"dam-break": 3, "heat-drop": 4, "snow-block": 3, "stomp": 4}
+"""Frames run per built-in scene: heat-drop's box lands at about 0.1 s, the shoe touches at about 13 ms."""
+
+THREADS = 2
+"""Numba threads of the run (the fewest of this and the machine's)."""
+
+
+def machine_key(threads: int) -> str:
+    import llvmlite.binding as llvm
+
+    return f"{llvm.get_host_cpu_name()}-{threads}threads"
+
+
+def run_scene(name: str, frames: int, out: Path) -> dict:
+    """Run built-in scene ``name`` for ``frames`` frames into ``out``; per file and array: hash and sum |a|."""
+    import snowsim
+
+    scene = snowsim.load_scene(name)
+    fps = scene.config["simulation"]["fps"]
+    scene = snowsim.load_scene(name, {"simulation": {"duration": frames / fps}})
+    snowsim.Simulation(scene).run(out=out, progress=False)
+    result = {}
+    for f in sorted((out / "frames").glob("frame_*.npz")):
+        with np.load(f) as z:
+            for key in sorted(z.files):
+                a = z[key]
+                digest = hashlib.sha256(a.tobytes()).hexdigest()[:16]
+                size = float(np.abs(a.astype(np.float64)).sum()) if a.dtype.kind in "fiub" else 0.0
+                result[f"{f.stem}/{key}"] = [digest, size]
+    text = (out / "metrics.csv").read_bytes()
+    result["metrics.csv"] = [hashlib.sha256(text).hexdigest()[:16], 0.0]
+    return result
+
+
+def _threads():
+    import numba
+
+    return min(THREADS, numba.config.NUMBA_NUM_THREADS)
+
+
+@pytest.mark.parametrize("name", sorted(FRAMES))
+def test_builtin_scene_frames_unchanged(name, tmp_path):
+    import numba
+
+    stored = json.loads(DATA.read_text())
+    threads = _threads()
+    old = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        got = run_scene(name, FRAMES[name], tmp_path)
+    finally:
+        numba.set_num_threads(old)
+    exact = stored["hashes"].get(machine_key(threads), {}).get(name)
+    coarse = stored["coarse"][name]
+    assert sorted(got) == sorted(coarse), "the frames hold other files or arrays than stored"
+    if exact is not None:
+        changed = [k for k in exact if exact[k] != got[k][0]]
+        assert not changed, f"{name}: {len(changed)} arrays differ bitwise, first: {changed[:5]}"
+    else:  # another CPU or thread count: the sums within float32 reordering noise
+        for k, size in coarse.items():
+            assert got[k][1] == pytest.approx(size, rel=1e-3, abs=1e-9), k
+
+
+def update():
+    """Regenerate the stored hashes for this machine and thread count (coarse sums too)."""
+    import numba
+
+    stored = json.loads(DATA.read_text()) if DATA.exists() else {"hashes": {}, "coarse": {}}
+    threads = _threads()
+    numba.set_num_threads(threads)
+    key = machine_key(threads)
+    stored["hashes"].setdefault(key, {})
+    for name, frames in sorted(FRAMES.items()):
+        with tempfile.TemporaryDirectory() as tmp:
+            got = run_scene(name, frames, Path(tmp))
+        stored["hashes"][key][name] = {k: v[0] for k, v in got.items()}
+        stored["coarse"][name] = {k: v[1] for k, v in got.items()}
+        print(f"{name}: {len(got)} arrays", file=sys.stderr)
+    DATA.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")
+
+
+if __name__ == "__main__":
+    if "--update" in sys.argv:
+        update()
+    else:
+        print(__doc__)
