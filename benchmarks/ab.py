@@ -66,7 +66,8 @@ def main(argv=None):
             sim_ratio = b["wall_s_per_sim_s"] / w["wall_s_per_sim_s"]  # counts a larger time step too
             rows.append({"baseline_steps_per_s": b["steps_per_s"], "work_steps_per_s": w["steps_per_s"],
                          "ratio": ratio, "cpu_ratio": cpu_ratio, "sim_time_ratio": sim_ratio,
-                         "baseline_wall_s_per_sim_s": b["wall_s_per_sim_s"], "work_wall_s_per_sim_s": w["wall_s_per_sim_s"],
+                         "baseline_wall_s_per_sim_s": b["wall_s_per_sim_s"],
+                         "work_wall_s_per_sim_s": w["wall_s_per_sim_s"],
                          "baseline_cpu_ms_per_step": b["cpu_ms_per_step"], "work_cpu_ms_per_step": w["cpu_ms_per_step"],
                          "baseline_dt_s": b["dt_mean_s"], "work_dt_s": w["dt_mean_s"],
                          "baseline_cg": b["cg_per_step"], "work_cg": w["cg_per_step"]})

@@ -54,7 +54,7 @@ def _child(args) -> dict:
 
     if args.case == "run":  # the first args.duration simulated seconds, from the end of the first step
         sim = snowsim.Simulation(snowsim.load_scene(args.name))
-        fps = sim.model.fps
+        fps = sim.model.time.fps
         sim.step(1.0 / fps)
         first_step = time.perf_counter() - T_START
         t0, s0 = sim.state.time, sim.stats.steps
@@ -241,7 +241,7 @@ def splish_comparison(a, results: dict, peers: dict, record) -> list:
         peer = _median_of(peers[ours], "wall_per_sim_s")
         mine = by_case[ours]
         first = by_case[f"{ours} first {a.run_seconds:g} s"]  # its processes alternated with peers[ours]
-        pairs = [w / p["wall_per_sim_s"] for w, p in zip(first["wall_s_per_sim_s_all"], peers[ours])]
+        pairs = [w / p["wall_per_sim_s"] for w, p in zip(first["wall_s_per_sim_s_all"], peers[ours], strict=False)]
         # per step (steps/s) and per time step (mean dt): where the wall-time ratio comes from
         rows.append({"snowsim": ours, "splish": f"{scene} dfsph", "splish_particles": peer["N"],
                      "splish_wall_s_per_sim_s": peer["wall_per_sim_s"], "splish_steps_per_s": peer["steps_per_wall_s"],

@@ -31,7 +31,7 @@ def one_run(scene: str, courant: float, fps: float, until: float, attached_at: f
     sim = snowsim.Simulation(snowsim.load_scene(scene, ov))
     st = sim.state
     names = list(st.bodies.names)
-    metrics = AdhesionMetrics(sim.model, names, sim.scene.config["metrics"]["velocity_tolerance"])
+    metrics = AdhesionMetrics(sim.model.metrics, names)
     attached, k = None, 0
     t0 = time.perf_counter()
     while st.time < until - 1e-9:
@@ -46,7 +46,8 @@ def one_run(scene: str, courant: float, fps: float, until: float, attached_at: f
             "body_z_cm": round(float(st.bodies.X[0, 2]) * 100.0, 3) if names else None,
             "snow_T_mean_C": round(float(st.T[st.body < 0].mean()), 4),
             f"attached_at_{attached_at:g}_s": attached, "steps": s.steps,
-            "cg_per_step": round(s.cg_iterations / s.steps, 2), "eta_updates_per_step": round(s.eta_updates / s.steps, 2),
+            "cg_per_step": round(s.cg_iterations / s.steps, 2),
+            "eta_updates_per_step": round(s.eta_updates / s.steps, 2),
             "pressure_sweeps_per_step": round(s.pressure_iterations / s.steps, 2),
             "limiters": s.limiter_counts, "wall_s": round(wall, 1)}
 

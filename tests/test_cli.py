@@ -61,7 +61,7 @@ def test_frames_keep_particle_identity(make_scene, tmp_path):
 def test_blow_up_stops_and_keeps_output(make_scene, tmp_path, capsys):
     """A run that needs a step below dt_min stops with exit 3, a message and the frames so far."""
     import tomli_w
-    from conftest import BASE, deep_merge
+    from helpers import BASE, deep_merge
 
     cfg = deep_merge(BASE, {"simulation": {"dt_min": 5e-4, "dt_max": 1e-3}, "regions": [
         {"shape": "box", "min": [0.05, 0.05, 0.05], "max": [0.15, 0.15, 0.15], "velocity": [0, 0, -30.0]}]})
@@ -80,7 +80,7 @@ def test_unconverged_implicit_solves_are_reported(tmp_path, capsys):
     """A pressure solve capped at one Jacobi sweep with an unreachable tolerance: the run completes (exit 0),
     summary.json counts the unconverged steps and the CLI warns, naming the fields to change, even --quiet."""
     import tomli_w
-    from conftest import BASE, deep_merge
+    from helpers import BASE, deep_merge
 
     cfg = deep_merge(BASE, {"simulation": {"duration": 0.02, "fps": 50, "pressure_solver": "implicit",
                                            "pressure_tolerance": 1e-8, "pressure_max_iterations": 1}})
@@ -98,7 +98,7 @@ def test_unconverged_implicit_solves_are_reported(tmp_path, capsys):
 def test_python_api_step_and_run(make_scene, tmp_path):
     sim = snowsim.Simulation(make_scene())
     dt = sim.step()
-    assert 0 < dt <= sim.model.dt_max and sim.state.time == pytest.approx(dt)
+    assert 0 < dt <= sim.model.time.dt_max and sim.state.time == pytest.approx(dt)
     summary = sim.run(out=None, progress=False, duration=0.01)  # runs on to t = 0.01 s
     assert summary["status"] == "completed"
     assert sim.state.time == pytest.approx(0.01)
@@ -110,7 +110,7 @@ def test_disk_full_stops_cleanly_and_keeps_complete_frames(make_scene, tmp_path,
     import errno
 
     import tomli_w
-    from conftest import BASE, deep_merge
+    from helpers import BASE, deep_merge
 
     import snowsim.output as output
 

@@ -48,16 +48,17 @@ def test_viscous_forces_only_dissipate(make_scene):
     sim = snowsim.Simulation(sc)
     st = sim.state
     rng = np.random.default_rng(3)
-    for trial in range(3):
+    for _ in range(3):
         st.v[:] = rng.normal(0, 1, size=st.v.shape)
-        sim._reorder()
-        ns, nb, gw = sim._forces()
-        vh.velocity_gradient(st.v, ns, nb, gw, sim._gradv)
+        step = sim.evaluate()
+        ns, nb, gw = step.nbr_start, step.nbr, step.grad_v
+        gradv, tau, a_visc = np.zeros((st.n, 9)), np.zeros((st.n, 6)), np.zeros((st.n, 3))
+        vh.velocity_gradient(st.v, ns, nb, gw, gradv)
         eta = rng.uniform(0.1, 10.0, size=st.n)
-        vh.viscous_stress(sim._gradv, eta, sim._tau)
-        vh.stress_divergence_acceleration(st.rho, sim._tau, ns, nb, gw, sim._a_visc)
-        power = (st.m[:, None] * sim._a_visc * st.v).sum()
-        g = sim._gradv.reshape(-1, 3, 3)
+        vh.viscous_stress(gradv, eta, tau)
+        vh.stress_divergence_acceleration(st.rho, tau, ns, nb, gw, a_visc)
+        power = (st.m[:, None] * a_visc * st.v).sum()
+        g = gradv.reshape(-1, 3, 3)
         d = g + g.transpose(0, 2, 1)
         expected = -0.5 * (st.m / st.rho * eta * (d * d).sum((1, 2))).sum()
         assert power < 0

@@ -7,11 +7,11 @@ import pytest
 from scipy.special import erf
 
 import snowsim
-from snowsim.model import flat_surface_density, lattice_mass
 from snowsim.physics import sph_kernels_mueller2003 as kern
 from snowsim.physics.heat_conduction_convection import air_temperature, heat_rate
 from snowsim.physics.neighbours_grid import NeighbourGrid
 from snowsim.physics.pressure_mueller2003 import density_summation
+from snowsim.physics.sph_kernels_mueller2003 import flat_surface_density, lattice_mass
 
 K = 1e-4  # conduction coefficient [m^2/s]
 T1, T2 = -10.0, 30.0
@@ -84,7 +84,7 @@ def test_conduction_conserves_volume_weighted_temperature():
 
 def _initial_in_order(x, T0, xs):
     """T0 permuted to the order of xs (positions are unique)."""
-    key = {tuple(np.round(p, 12)): t for p, t in zip(x, T0)}
+    key = {tuple(np.round(p, 12)): t for p, t in zip(x, T0, strict=True)}
     return np.array([key[tuple(np.round(p, 12))] for p in xs])
 
 

@@ -26,7 +26,7 @@ def test_box_lands_on_the_snow(run):
     st, b = sim.state, sim.state.bodies
     snow_top = np.percentile(st.x[st.body < 0, 2], 99)
     assert b.X[0, 2] < 0.14  # it fell
-    assert st.x[st.body == 0, 2].min() > snow_top - 2 * sim.model.spacing  # no tunnelling
+    assert st.x[st.body == 0, 2].min() > snow_top - 2 * sim.model.sph.spacing  # no tunnelling
     assert np.isfinite(st.T).all()
 
 
@@ -39,7 +39,7 @@ def test_heat_flows_from_box_into_snow(run):
     from scipy.spatial import cKDTree
 
     d, _ = cKDTree(st.x[box]).query(st.x[snow])
-    contact = d < 1.5 * sim.model.spacing
+    contact = d < 1.5 * sim.model.sph.spacing
     assert contact.sum() > 20
     assert st.T[snow][contact].mean() > -10.0 + 2.0
     # deep snow, far from box and air, is still at its initial temperature

@@ -7,13 +7,13 @@ hydrostatics (dp/dz = -rho_0 g) at a step 5x the explicit CFL limit.
 """
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import settled_column
 
 import snowsim
+from snowsim.physics import OBJECT, SNOW
 from snowsim.physics.contact_implicit_bell2005 import implicit_contact_reaction, implicit_contact_velocity
 from snowsim.physics.coupling_bell2005 import coupling_forces
 from snowsim.physics.neighbours_grid import NeighbourGrid
@@ -22,9 +22,6 @@ from snowsim.physics.pressure_mueller2003 import density_summation
 from snowsim.physics.sph_kernels_mueller2003 import pair_gradients, poly6_coef, spiky_grad_coef
 from snowsim.physics.walls_bell2005 import wall_contact_acceleration
 from snowsim.rigid_bodies import RigidBodies
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_settling import settled_column  # noqa: E402
 
 M = 4e-4  # kg, a snow particle of 1 cm at 400 kg/m^3
 K_R = 400.0  # N/m, the default wall spring (4e4 Pa x 1 cm)
@@ -36,7 +33,7 @@ NO_NBR = (np.zeros(2, np.int64), np.zeros(0, np.int64))
 
 def floor_steps(x, v, dt, steps, implicit, mu=0.0, zeta=0.5, zeta_t=1.0):
     """Integrate one snow particle on the floor z = -1 under gravity; returns (x, v) histories."""
-    m, body, fr = np.array([M]), np.array([-1], np.int32), np.zeros(1)
+    m, phase, fr = np.array([M]), np.array([SNOW], np.int8), np.zeros(1)
     g = np.array([[0.0, 0.0, -G]])
     xs, vs = [], []
     for _ in range(steps):
@@ -44,7 +41,7 @@ def floor_steps(x, v, dt, steps, implicit, mu=0.0, zeta=0.5, zeta_t=1.0):
         wall_contact_acceleration(x, v, m, FLOOR["lo"], FLOOR["hi"], FLOOR["walled"], R, K_R, zeta, mu, zeta_t, acc_c)
         if implicit:
             out, amat, minv = np.zeros((1, 3)), np.zeros((1, 6)), np.zeros((1, 6))
-            implicit_contact_velocity(x, v, v + dt * g, m, body, fr, *NO_NBR, R, K_R, zeta, zeta_t, FLOOR["lo"],
+            implicit_contact_velocity(x, v, v + dt * g, m, phase, fr, *NO_NBR, R, K_R, zeta, zeta_t, FLOOR["lo"],
                                       FLOOR["hi"], FLOOR["walled"], mu, acc_c, dt, out, amat, minv)
             v = out
         else:
@@ -93,29 +90,29 @@ def pair_setup(seed=0):
     xs += rng.normal(0, 5e-4, xs.shape)
     x = np.vstack([xo, xs])
     n = len(x)
-    body = np.array([0] * 16 + [-1] * 9, np.int32)
+    phase = np.array([OBJECT] * 16 + [SNOW] * 9, np.int8)
     v = rng.normal(0, 0.3, (n, 3))
     v[:16] = [0.1, 0.0, -0.2]
     m = np.full(n, M)
     m[:16] = 3e-4
     nbr_start = np.arange(n + 1, dtype=np.int64) * n  # every pair
     nbr = np.tile(np.arange(n), n).astype(np.int64)
-    return x, v, m, body, np.full(n, 0.5), nbr_start, nbr
+    return x, v, m, phase, np.full(n, 0.5), nbr_start, nbr
 
 
 @pytest.mark.parametrize("dt", [4e-4, 4e-3])
 def test_contact_exchanges_momentum_exactly(dt):
     """Newton's third law: the snow's momentum change equals minus the impulse the object particles get."""
-    x, v, m, body, fr, nbr_start, nbr = pair_setup()
+    x, v, m, phase, fr, nbr_start, nbr = pair_setup()
     n = len(x)
     acc_c, f_obj = np.zeros((n, 3)), np.zeros((n, 3))
-    coupling_forces(x, v, m, body, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, acc_c, f_obj)
+    coupling_forces(x, v, m, phase, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, acc_c, f_obj)
     out, amat, minv, damp = np.zeros((n, 3)), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
     walls = np.zeros(6, np.int8)
-    implicit_contact_velocity(x, v, v, m, body, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, FLOOR["lo"], FLOOR["hi"],
+    implicit_contact_velocity(x, v, v, m, phase, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, FLOOR["lo"], FLOOR["hi"],
                               walls, 0.3, acc_c, dt, out, amat, minv)
-    implicit_contact_reaction(x, v, out, m, body, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, dt, f_obj, damp)
-    snow = body < 0
+    implicit_contact_reaction(x, v, out, m, phase, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, dt, f_obj, damp)
+    snow = phase == SNOW
     dp_snow = (m[snow, None] * (out[snow] - v[snow])).sum(axis=0)
     impulse_obj = dt * f_obj[~snow].sum(axis=0)
     assert np.abs(dp_snow).max() > 1e-5  # the contacts did act
@@ -171,10 +168,10 @@ def compressed_packing(seed=1, jitter=0.08, squeeze=0.97):
     rho = np.zeros(n)
     density_summation(x, m, nbr_start, nbr, h * h, poly6_coef(h), rho)
     gw = np.zeros((len(nbr), 3))
-    body = np.full(n, -1, np.int32)
-    pair_gradients(x, m, rho, body, nbr_start, nbr, h, spiky_grad_coef(h), False, gw, gw)
+    phase = np.zeros(n, np.int8)  # all snow
+    pair_gradients(x, m, rho, phase, nbr_start, nbr, h, spiky_grad_coef(h), False, gw, gw)
     v = rng.normal(0, 0.05, (n, 3))
-    return dict(x=x, m=m, rho=rho, v=v, body=body, nbr_start=nbr_start, nbr=nbr, gw=gw, rho0=rho0)
+    return dict(x=x, m=m, rho=rho, v=v, phase=phase, nbr_start=nbr_start, nbr=nbr, gw=gw, rho0=rho0)
 
 
 def end_of_step_residual(c, p, v_new, dt, k):
@@ -195,7 +192,7 @@ def test_implicit_pressure_satisfies_its_equation(dt):
     solver = ImplicitPressure(n, np.float64, tol, 1, 5000)
     p = np.zeros(n)
     v = c["v"].copy()
-    solver.solve(c["rho"], c["m"], v, c["body"], c["nbr_start"], c["nbr"], c["gw"], c["rho0"], k, 2.0, True, dt, p)
+    solver.solve(c["rho"], c["m"], v, c["phase"], c["nbr_start"], c["nbr"], c["gw"], c["rho0"], k, 2.0, True, dt, p)
     assert solver.last_converged and p.max() > 100.0  # the squeezed packing is under pressure
     r = end_of_step_residual(c, p, v, dt, k)
     active = p > 0
@@ -214,7 +211,7 @@ def test_implicit_pressure_tends_to_the_explicit_equation_of_state_as_dt_goes_to
     for dt in (1e-5, 1e-6):
         solver = ImplicitPressure(n, np.float64, 1e-9, 1, 5000)
         p = np.zeros(n)
-        solver.solve(c["rho"], c["m"], c["v"].copy(), c["body"], c["nbr_start"], c["nbr"], c["gw"], c["rho0"], k,
+        solver.solve(c["rho"], c["m"], c["v"].copy(), c["phase"], c["nbr_start"], c["nbr"], c["gw"], c["rho0"], k,
                      2.0, True, dt, p)
         errs.append(np.abs(p - explicit).max() / explicit.max())
     assert errs[1] < 1e-3
@@ -223,9 +220,7 @@ def test_implicit_pressure_tends_to_the_explicit_equation_of_state_as_dt_goes_to
 
 @pytest.fixture(scope="module")
 def implicit_column():
-    from conftest import scene
-
-    return settled_column(scene, simulation={"pressure_solver": "implicit", "contact_solver": "implicit",
+    return settled_column(simulation={"pressure_solver": "implicit", "contact_solver": "implicit",
                                              "dt_max": 0.01})
 
 
@@ -235,14 +230,14 @@ def test_implicit_column_is_hydrostatic_at_four_times_the_explicit_step(implicit
     stands hydrostatically: slope * M = -rho_0 g within 10 %, slope within 20 % (as the explicit test)."""
     sim = implicit_column
     md, st, s = sim.model, sim.state, sim.stats
-    assert md.implicit_courant == 1.5  # the default
-    limit = 1.5 * md.h / md.sound_speed
+    assert md.pressure.courant == 1.5  # the default
+    limit = 1.5 * md.sph.h / md.pressure.sound_speed
     # the steps are the acoustic limit, equalised to land on the end time (so a little shorter)
     assert limit * 0.99 < s.dt_max <= limit * (1.0 + 1e-6)
     assert s.limiter_counts.get("acoustic", 0) > 0.9 * s.steps
     assert s.pressure_unconverged == 0
-    assert sim.mean_slope * sim.mean_moment == pytest.approx(-md.rho0 * G, rel=0.10)
-    assert sim.mean_slope == pytest.approx(-md.rho0 * G, rel=0.20)
+    assert sim.mean_slope * sim.mean_moment == pytest.approx(-md.sph.rho0 * G, rel=0.10)
+    assert sim.mean_slope == pytest.approx(-md.sph.rho0 * G, rel=0.20)
     speed = np.linalg.norm(st.v, axis=1)
     assert np.percentile(speed, 99) < 0.02 and s.wall_corrections == 0
     # the floor carries the column on its springs at their static overlap: no particle sinks into it
@@ -264,27 +259,29 @@ def test_carried_eta_travels_with_its_particle_and_is_the_yield_law_of_its_veloc
     reorder, and it must be the yield law of the velocity it goes with: the stress eta gamma it gives
     within 2 % of tau_0 of the one from eta recomputed from that velocity (the solve's tolerance plus
     one step's motion of the particles), here during the box's impact (heat-drop at 0.12 s)."""
+    from snowsim.physics.viscosity_herschel_bulkley import velocity_gradient
+
     sim = snowsim.Simulation("heat-drop")
     sim.advance(0.12)
-    st, md = sim.state, sim.model
-    assert sim._eta_current and "eta" in st.permuted
+    st, visc = sim.state, sim.model.viscosity
+    assert st.eta_of_v and st.specs["eta"].follows_sort
     # any permutation (a random one here) moves eta with the rest of the particle's state
     perm = np.random.default_rng(0).permutation(st.n)
     eta0, v0 = st.eta.copy(), st.v.copy()
-    sort = sim.grid.sort
-    sim.grid.sort = lambda x: perm
-    sim._reorder()
+    st.permute(perm)
     np.testing.assert_array_equal(st.eta, eta0[perm])
     np.testing.assert_array_equal(st.v, v0[perm])
-    sim.grid.sort = sort
-    sim._reorder()  # back into cell order for the neighbour search
-    carried = st.eta.copy()
-    sim._eta_current = False  # recompute eta from the velocity, as without eta updates
-    sim._forces()
-    g = sim._gradv.astype(np.float64)
+    carried = st.by_id("eta")  # by particle: the sort below moves them back into cell order
+    st.eta_of_v = False  # recompute eta from the velocity, as without eta updates
+    step = sim.evaluate()  # sorts back into cell order, then the start-of-step forces
+    gradv = np.zeros((st.n, 9), dtype=st.v.dtype)
+    velocity_gradient(st.v, step.nbr_start, step.nbr, step.grad_v, gradv)
+    g = np.empty_like(gradv)
+    g[st.id] = gradv
+    g = g.astype(np.float64)
     d = np.stack([2 * g[:, 0], 2 * g[:, 4], 2 * g[:, 8], g[:, 1] + g[:, 3], g[:, 2] + g[:, 6], g[:, 5] + g[:, 7]], 1)
     gamma = np.sqrt(0.5 * ((d[:, :3] ** 2).sum(1) + 2 * (d[:, 3:] ** 2).sum(1)))
-    snow = st.body < 0
+    snow = st.by_id("phase") == snowsim.physics.SNOW
     assert gamma[snow].max() > 0.1  # the snow is flowing (the yield-stress transition is near 1 / m = 0.01 / s)
-    stress_error = np.abs(carried - st.eta)[snow] * gamma[snow]
-    assert stress_error.max() < 0.02 * md.yield_stress
+    stress_error = np.abs(carried - st.by_id("eta"))[snow] * gamma[snow]
+    assert stress_error.max() < 0.02 * visc.yield_stress

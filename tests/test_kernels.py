@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from snowsim.model import lattice_mass
 from snowsim.physics import sph_kernels_mueller2003 as k
+from snowsim.physics.sph_kernels_mueller2003 import lattice_mass
 
 H = 0.02
 

@@ -9,7 +9,7 @@ from snowsim.physics.neighbours_grid import NeighbourGrid, permute_rows
 def brute_pairs(x, h):
     d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1)
     i, j = np.nonzero(d2 < h * h)
-    return set(zip(i.tolist(), j.tolist()))
+    return set(zip(i.tolist(), j.tolist(), strict=True))
 
 
 @pytest.mark.parametrize("cells_per_h", [1, 2])

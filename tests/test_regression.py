@@ -12,7 +12,7 @@ a few frames of float32 arithmetic done in another order move them by about
 1e-6), which still catches a changed force or step.
 
 After a change that is *meant* to alter results, regenerate (and say why in
-the commit):  ``python tests/test_regression.py --update``.
+the commit):  ``python tests/test_regression.py --update [CASE ...]``.
 """
 
 from __future__ import annotations
@@ -28,8 +28,20 @@ import pytest
 
 DATA = Path(__file__).parent / "data" / "regression.json"
 
-FRAMES = {"dam-break": 3, "heat-drop": 4, "snow-block": 3, "stomp": 4}
-"""Frames run per built-in scene: heat-drop's box lands at about 0.1 s, the shoe touches at about 13 ms."""
+EXPLICIT = {"simulation": {"pressure_solver": "explicit", "contact_solver": "explicit"}}
+
+CASES = {
+    "dam-break": ("dam-break", None, 3),
+    "heat-drop": ("heat-drop", None, 4),  # the box lands at about 0.1 s
+    "snow-block": ("snow-block", None, 3),
+    "stomp": ("stomp", None, 4),  # the heel touches at about 13 ms
+    # the other solver variants, with bodies: explicit pressure and contacts (eta lagged, not carried)
+    "stomp-explicit": ("stomp", EXPLICIT, 2),
+    # explicit viscosity (capped low and one short frame: its step is bound by h^2 rho / eta_max)
+    "snow-block-explicit-viscosity": ("snow-block", {"simulation": {"fps": 300}, "snow": {"viscosity": {
+        "integration": "explicit", "max_viscosity": 300.0}}}, 1),
+}
+"""Case -> (built-in scene, overrides, frames run)."""
 
 THREADS = 2
 """Numba threads of the run (the fewest of this and the machine's)."""
@@ -41,13 +53,15 @@ def machine_key(threads: int) -> str:
     return f"{llvm.get_host_cpu_name()}-{threads}threads"
 
 
-def run_scene(name: str, frames: int, out: Path) -> dict:
-    """Run built-in scene ``name`` for ``frames`` frames into ``out``; per file and array: hash and sum |a|."""
+def run_case(case: str, out: Path) -> dict:
+    """Run ``CASES[case]`` into ``out``; per file and array: its hash and sum |a|."""
+    from helpers import deep_merge
+
     import snowsim
 
-    scene = snowsim.load_scene(name)
-    fps = scene.config["simulation"]["fps"]
-    scene = snowsim.load_scene(name, {"simulation": {"duration": frames / fps}})
+    name, over, frames = CASES[case]
+    fps = snowsim.load_scene(name, over).config["simulation"]["fps"]
+    scene = snowsim.load_scene(name, deep_merge(over or {}, {"simulation": {"duration": frames / fps}}))
     snowsim.Simulation(scene).run(out=out, progress=False)
     result = {}
     for f in sorted((out / "frames").glob("frame_*.npz")):
@@ -68,7 +82,7 @@ def _threads():
     return min(THREADS, numba.config.NUMBA_NUM_THREADS)
 
 
-@pytest.mark.parametrize("name", sorted(FRAMES))
+@pytest.mark.parametrize("name", sorted(CASES))
 def test_builtin_scene_frames_unchanged(name, tmp_path):
     import numba
 
@@ -77,7 +91,7 @@ def test_builtin_scene_frames_unchanged(name, tmp_path):
     old = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        got = run_scene(name, FRAMES[name], tmp_path)
+        got = run_case(name, tmp_path)
     finally:
         numba.set_num_threads(old)
     exact = stored["hashes"].get(machine_key(threads), {}).get(name)
@@ -100,9 +114,10 @@ def update():
     numba.set_num_threads(threads)
     key = machine_key(threads)
     stored["hashes"].setdefault(key, {})
-    for name, frames in sorted(FRAMES.items()):
+    only = [a for a in sys.argv[1:] if a in CASES]
+    for name in only or sorted(CASES):
         with tempfile.TemporaryDirectory() as tmp:
-            got = run_scene(name, frames, Path(tmp))
+            got = run_case(name, Path(tmp))
         stored["hashes"][key][name] = {k: v[0] for k, v in got.items()}
         stored["coarse"][name] = {k: v[1] for k, v in got.items()}
         print(f"{name}: {len(got)} arrays", file=sys.stderr)

@@ -6,10 +6,10 @@ import sys
 
 import pytest
 import tomli_w
+from helpers import BASE
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import BASE
 from snowsim import SceneError, load_scene
 from snowsim.cli import main
 
@@ -72,7 +72,8 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("path,value,field,words", CASES, ids=[".".join(map(str, c[0])) + "=" + repr(c[1])[:12] for c in CASES])
+@pytest.mark.parametrize("path,value,field,words", CASES,
+                         ids=[".".join(map(str, c[0])) + "=" + repr(c[1])[:12] for c in CASES])
 def test_bad_scene_clean_error(tmp_path, capsys, path, value, field, words):
     p = write(tmp_path, mutate(path, value))
     code = main(["validate", str(p)])
@@ -145,7 +146,8 @@ ALL_PATHS = list(paths(BASE)) + [("snow", "viscosity", "yield_stress"), ("simula
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(edits=st.lists(st.tuples(st.sampled_from(ALL_PATHS), st.one_of(scalars, st.just(DELETE))), min_size=1, max_size=4),
+@given(edits=st.lists(st.tuples(st.sampled_from(ALL_PATHS), st.one_of(scalars, st.just(DELETE))),
+                      min_size=1, max_size=4),
        extra=st.one_of(st.none(), st.text(min_size=1, max_size=6)))
 def test_malformed_scenes_never_crash(tmp_path, edits, extra):
     """Any mix of wrong types, deleted keys, odd numbers and unknown keys is either a valid

@@ -29,68 +29,12 @@ by the factor 2 of the printed Müller form fails them by far.
 
 import numpy as np
 import pytest
-
-import snowsim
-from snowsim.physics.neighbours_grid import NeighbourGrid
-from snowsim.physics.sph_kernels_mueller2003 import pair_gradients
-
-G = 9.81
-ETA = 30.0  # Pa s, see the module doc
-
-
-def gradient_moment(st, md, sel):
-    """Mean over the selected particles of M_i = sum_j V_j (z_j - z_i) (grad W_ij)_z."""
-    x = st.x.astype(np.float64)
-    grid = NeighbourGrid(md.lo, md.hi, md.h, st.n, np.float64)
-    perm = grid.sort(x).copy()
-    xs, ms, rs = x[perm], st.m[perm].astype(np.float64), st.rho[perm].astype(np.float64)
-    nbr_start, nbr = grid.build(xs)
-    nbr = nbr[: nbr_start[-1]]
-    gw = np.zeros((nbr.shape[0], 3))
-    pair_gradients(xs, ms, rs, np.full(st.n, -1, np.int32), nbr_start, nbr, md.h, md.grad_coef, False, gw, gw)
-    owner = np.repeat(np.arange(st.n), np.diff(nbr_start))
-    moment = np.bincount(owner, weights=(xs[nbr, 2] - xs[owner, 2]) * gw[:, 2], minlength=st.n)
-    inverse = np.empty_like(perm)
-    inverse[perm] = np.arange(st.n)
-    return float(moment[inverse][sel].mean())
-
-
-def settled_column(make_scene, pressure_force="symmetric", simulation=None):
-    """The column settled for 1 s, then 25 samples in 1.0-1.5 s (mean_slope, mean_moment);
-    ``simulation`` adds keys to the scene's [simulation] (test_implicit: the implicit solvers)."""
-    # a Newtonian, frictionless column that fills the footprint of the box
-    sc = make_scene({
-        "simulation": {"duration": 1.5, **(simulation or {})},
-        "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
-        "sintering": {"enabled": False},  # cohesion would add to the pressure: test pressure alone
-        "snow": {"stiffness": 400.0, "pressure_force": pressure_force,
-                 "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": ETA}},
-        "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.25]}],
-    })
-    sim = snowsim.Simulation(sc)
-    sim.advance(1.0)
-    slopes, moments = [], []
-    for _ in range(25):
-        sim.advance(0.02)
-        st = sim.state
-        sel = interior(st, sim.model.h, np.percentile(st.x[:, 2], 99.5))
-        slopes.append(np.polyfit(st.x[sel, 2], st.p[sel], 1)[0])
-        moments.append(gradient_moment(st, sim.model, sel))
-    sim.mean_slope = float(np.mean(slopes))
-    sim.mean_moment = float(np.mean(moments))
-    return sim
+from helpers import G, interior, settled_column
 
 
 @pytest.fixture(scope="module")
 def column():
-    from conftest import scene
-    return settled_column(scene)
-
-
-def interior(st, h, top):
-    x = st.x
-    return (np.all((x[:, :2] > 2 * h) & (x[:, :2] < 0.12 - 2 * h), axis=1)
-            & (x[:, 2] > 2 * h) & (x[:, 2] < top - 2 * h))
+    return settled_column()
 
 
 def test_column_comes_to_rest(column):
@@ -103,32 +47,32 @@ def test_column_comes_to_rest(column):
 
 
 def test_density_near_rest_density(column):
-    st, md = column.state, column.model
+    st, sph = column.state, column.model.sph
     top = np.percentile(st.x[:, 2], 99.5)
-    sel = interior(st, md.h, top)
+    sel = interior(st, sph.h, top)
     assert sel.sum() > 50
     # max compression rho0 g H / k = 400 * 9.81 * 0.25 / 400 = 2.5 kg/m^3 (0.6 %): the mean
     # within 1 %, every interior particle within 3 % (local disorder of the settled packing)
-    assert st.rho[sel].mean() == pytest.approx(md.rho0, rel=0.01)
-    np.testing.assert_allclose(st.rho[sel], md.rho0, rtol=0.03)
+    assert st.rho[sel].mean() == pytest.approx(sph.rho0, rel=0.01)
+    np.testing.assert_allclose(st.rho[sel], sph.rho0, rtol=0.03)
 
 
 def test_pressure_is_hydrostatic(column):
     """Slope of p against height in the interior = -rho_0 g within 20 % (see module doc)."""
-    assert column.mean_slope == pytest.approx(-column.model.rho0 * G, rel=0.20)
+    assert column.mean_slope == pytest.approx(-column.model.sph.rho0 * G, rel=0.20)
 
 
 def test_pressure_balances_gravity_on_the_packing(column):
     """The discrete balance: slope * M = -rho_0 g within 10 %, M measured on the settled packing."""
     assert 0.85 < column.mean_moment < 1.0  # a packing of SPH particles, not a broken one
-    assert column.mean_slope * column.mean_moment == pytest.approx(-column.model.rho0 * G, rel=0.10)
+    assert column.mean_slope * column.mean_moment == pytest.approx(-column.model.sph.rho0 * G, rel=0.10)
 
 
 def test_gradient_moment_on_lattice():
     """The discrete first moment quoted above: sum_j V_j (z_j - z_i) (grad W_ij)_z on the
     h = 2 s cubic lattice is 0.947 (1 in the continuum, test_kernels), -> 1 as h/s grows."""
-    from snowsim.model import lattice_mass
     from snowsim.physics import sph_kernels_mueller2003 as k
+    from snowsim.physics.sph_kernels_mueller2003 import lattice_mass
 
     def moment(ratio, s=0.01):
         h = ratio * s
@@ -148,4 +92,4 @@ def test_mueller_printed_form_doubles_the_pressure(make_scene):
     3.3-4.7 % over three runs: float32, float64, 0.01 % jitter; this form also carries
     p_i sum_j V_j grad W_ij, which vanishes only on a perfect lattice)."""
     sim = settled_column(make_scene, "mueller2003")
-    assert sim.mean_slope * sim.mean_moment == pytest.approx(-2 * sim.model.rho0 * G, rel=0.08)
+    assert sim.mean_slope * sim.mean_moment == pytest.approx(-2 * sim.model.sph.rho0 * G, rel=0.08)

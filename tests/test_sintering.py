@@ -93,7 +93,7 @@ def test_sintering_force_law():
     np.testing.assert_allclose(acc[0], -acc[1])
     mags = [_pair(1.2 * S, T)[0, 0] for T in (-25.0, -20.0, -15.0, -10.0, -5.0, 0.0, 5.0)]
     assert mags[0] == 0.0 and mags[1] == 0.0
-    assert all(b > a for a, b in zip(mags[1:6], mags[2:6]))
+    assert all(b > a for a, b in zip(mags[1:5], mags[2:6], strict=True))
     assert mags[6] == mags[5]  # activity saturates at the warm limit
     assert _pair(1.5 * S, 0.0)[0, 0] == 0.0 and _pair(1.6 * S, 0.0)[0, 0] == 0.0
     assert _pair(1.0 * S, 0.0)[0, 0] == 0.0 and _pair(0.8 * S, 0.0)[0, 0] == 0.0

@@ -38,25 +38,58 @@ def test_runs_end_to_end_without_nan(stomp_run):
             assert np.isfinite(d[key]).all(), (f.name, key)
 
 
-def test_snow_mass_and_count_conserved(stomp_run):
-    """No particle is created or lost: the same count of snow particles of the same mass in every frame,
-    and snow mass = grounded + attached + scattered in every metrics row."""
+def test_no_snow_particle_is_created_lost_or_leaves_the_box(stomp_run):
+    """The same snow particles (count and phase) in every frame, all inside the walled box."""
     frames = sorted((stomp_run / "frames").glob("frame_*.npz"))
-    first = np.load(frames[0])
-    snow0 = first["body"] < 0
+    snow0 = np.load(frames[0])["material"] == 0
     lo = np.asarray(load_scene("stomp").config["domain"]["min"])
     hi = np.asarray(load_scene("stomp").config["domain"]["max"])
     for f in frames[::10] + frames[-1:]:
         d = np.load(f)
-        assert np.array_equal(d["body"] < 0, snow0)
+        assert np.array_equal(d["material"] == 0, snow0) and np.array_equal(d["body"] < 0, snow0)
         assert np.all(d["x"] >= lo - 1e-6) and np.all(d["x"][:, :2] <= hi[:2] + 1e-6)
-    m = read_metrics(stomp_run / "metrics.csv")
     summary = json.loads((stomp_run / "summary.json").read_text())
-    count = summary["particles"]["snow"]
-    assert count == int(snow0.sum())
-    parts = m["grounded_mass"] + m["scattered_mass"] + m["attached_mass[shoe]"]
-    assert np.allclose(parts, parts[0], rtol=1e-6)
-    assert np.all(m["scattered_count"] + m["attached_count[shoe]"] <= count)
+    assert summary["particles"]["snow"] == int(snow0.sum())
+
+
+def test_attached_snow_is_what_an_independent_bond_graph_finds(stomp_run):
+    """The attached count of metrics.csv, recomputed from the frame without ``metrics``: scipy's
+    connected components of the graph of the module doc of ``snowsim.metrics`` (snow-snow pairs
+    closer than d = (1 + sintering.reach) s, snow-shoe pairs closer than d moving with the shoe
+    within metrics.velocity_tolerance, snow within s of a wall on the ground node): the snow in
+    the shoe's component but not the ground's.  At 1.0 s, the shoe held up with snow on its sole."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    cfg = load_scene("stomp").config
+    s = cfg["snow"]["spacing"]
+    d_bond = (1.0 + cfg["sintering"]["reach"]) * s
+    u_tol = cfg["metrics"]["velocity_tolerance"]
+    m = read_metrics(stomp_run / "metrics.csv")
+    k = int(np.argmin(np.abs(m["time"] - 1.0)))
+    f = np.load(stomp_run / "frames" / f"frame_{k:05d}.npz")
+    x, v, body = f["x"].astype(np.float64), f["v"].astype(np.float64), f["body"]
+    n = len(x)
+    shoe, ground = n, n + 1  # all shoe particles are one node, as is the ground
+    pairs = cKDTree(x).query_pairs(d_bond, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    snow_i, snow_j = body[i] < 0, body[j] < 0
+    together = np.linalg.norm(v[i] - v[j], axis=1) < u_tol
+    keep = (snow_i & snow_j) | ((snow_i != snow_j) & together)
+    a = np.where(body[i[keep]] >= 0, shoe, i[keep])
+    b = np.where(body[j[keep]] >= 0, shoe, j[keep])
+    lo, hi = np.asarray(cfg["domain"]["min"]), np.asarray(cfg["domain"]["max"])
+    gap = np.stack([x[:, 0] - lo[0], hi[0] - x[:, 0], x[:, 1] - lo[1], hi[1] - x[:, 1], x[:, 2] - lo[2]], 1)
+    grounded = np.flatnonzero((body < 0) & (gap.min(1) < s))  # walls x-, x+, y-, y+, z-
+    a = np.concatenate([a, grounded])
+    b = np.concatenate([b, np.full(len(grounded), ground)])
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n + 2, n + 2))
+    _, label = connected_components(graph, directed=False)
+    attached = (body < 0) & (label[:n] == label[shoe]) & (label[shoe] != label[ground])
+    assert attached.sum() >= 10  # the test means something: snow is stuck to the lifted sole
+    assert attached.sum() == m["attached_count[shoe]"][k]
+    assert attached.sum() + m["scattered_count"][k] < (body < 0).sum()
 
 
 def test_snow_sticks_to_the_sole_and_breaks_off(stomp_run):

@@ -37,7 +37,7 @@ def test_noise_surface_depth_is_roughness():
     assert len(full) == 20 * 10 * 10
     pts = region_points(hf_region(roughness=0.5), 0.01)
     cols = {}
-    for x, y, z in np.round(pts / 0.005).astype(int):
+    for x, y, _ in np.round(pts / 0.005).astype(int):
         cols[(x, y)] = cols.get((x, y), 0) + 1
     assert max(cols.values()) == 10 and min(cols.values()) == 5 and len(cols) == 200
 

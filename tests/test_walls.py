@@ -1,7 +1,6 @@
 """Walls: ghost density of the lattice continued beyond them, and Bell-2005 contact."""
 
 import numpy as np
-import pytest
 
 import snowsim
 
@@ -12,9 +11,8 @@ def test_lattice_against_walls_has_rest_density(make_scene):
     sim = snowsim.Simulation(make_scene({
         "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.5]},
         "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.1]}]}))
-    sim._reorder()
-    sim._forces()
-    st, s, rho0 = sim.state, 0.01, sim.model.rho0
+    sim.evaluate()
+    st, s, rho0 = sim.state, 0.01, sim.model.sph.rho0
     below_top = st.x[:, 2] < 0.1 - 2.5 * s  # away from the free surface
     near = (st.x < s) | (st.x > np.array([0.12, 0.12, 0.5]) - s)  # within s of a wall, per axis
     corner = near.sum(1) == 3

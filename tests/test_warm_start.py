@@ -11,18 +11,17 @@ def test_warm_start_matches_cold_solution(make_scene):
     sim = snowsim.Simulation(sc)
     for _ in range(40):
         sim.step()
-    md, st = sim.model, sim.state
-    sim._reorder()
-    nbr_start, nbr, grad_v = sim._forces()
-    dt, _ = sim._time_step(np.inf)
+    st = sim.state
+    step = sim.evaluate()
+    nbr_start, nbr, grad_v, dt = step.nbr_start, step.nbr, step.grad_v, step.dt
     v_star = st.v + dt * st.acc
-    solver = sim._implicit
+    solver = sim.stage("implicit_viscosity").solver
     a_prev = st.a_visc.copy()
     assert np.abs(a_prev).max() > 0  # the previous steps left a viscous change to start from
     u_cold = np.empty_like(st.v)
-    it_cold = solver.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_v, dt, v_star, u_cold, st.body)
+    it_cold = solver.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_v, dt, v_star, u_cold, st.phase)
     u_warm = np.empty_like(st.v)
-    it_warm = solver.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_v, dt, v_star, u_warm, st.body, a_prev)
+    it_warm = solver.solve(st.m, st.rho, st.eta, nbr_start, nbr, grad_v, dt, v_star, u_warm, st.phase, a_prev)
     assert solver.last_converged and it_warm < it_cold
     # both meet ||r|| <= tol ||r(v*)||: the solutions agree to a small multiple of tol times the viscous change
     change = np.abs(u_cold - v_star).max()

@@ -35,7 +35,7 @@ def width(x):
 
 @pytest.fixture(scope="module")
 def blocks():
-    from conftest import scene
+    from helpers import scene
     return {tau0: run_block(scene, tau0) for tau0 in (0.0, 2000.0)}
 
 
@@ -46,7 +46,7 @@ def test_block_below_yield_stays(blocks):
     assert width(x) == pytest.approx(width(x0), rel=0.03)
     # per-particle displacement: tiny next to the spacing
     disp = np.linalg.norm(sim.state.by_id("x") - x0, axis=1)
-    assert np.percentile(disp, 95) < 0.2 * sim.model.spacing
+    assert np.percentile(disp, 95) < 0.2 * sim.model.sph.spacing
 
 
 def test_no_yield_stress_slumps(blocks):

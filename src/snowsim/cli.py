@@ -48,7 +48,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true", help="replace the frames of an earlier run in --out")
     r.add_argument("--quiet", action="store_true", help="no progress display")
 
-    rd = sub.add_parser("render", help="PNG frames, an MP4, a temperature plot and an adhesion-metrics plot of a run folder")
+    rd = sub.add_parser("render",
+                        help="PNG frames, an MP4, a temperature plot and an adhesion-metrics plot of a run folder")
     rd.add_argument("out", help="a run folder written by `snowsim run`")
     rd.add_argument("--tmin", type=float, help="temperature at the blue end [°C] (default: from the scene)")
     rd.add_argument("--tmax", type=float, help="temperature at the red end [°C] (default: from the scene)")
@@ -120,7 +121,8 @@ def _cmd_run(args) -> int:
     except KeyboardInterrupt:
         return _error(f"interrupted; frames written so far and summary.json are in {args.out}", EXIT_INTERRUPTED)
     for key, label, hint in (
-            ("viscosity_solver", "implicit viscosity", "raise snow.viscosity.max_iterations or lower simulation.dt_max"),
+            ("viscosity_solver", "implicit viscosity",
+             "raise snow.viscosity.max_iterations or lower simulation.dt_max"),
             ("pressure_solver", "implicit pressure",
              "raise simulation.pressure_max_iterations or lower simulation.implicit_courant")):
         bad = summary.get(key, {}).get("unconverged_steps", 0)
@@ -161,7 +163,8 @@ def _cmd_render(args) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"run": _cmd_run, "render": _cmd_render, "scenes": _cmd_scenes, "validate": _cmd_validate, "schema": _cmd_schema}
+_COMMANDS = {"run": _cmd_run, "render": _cmd_render, "scenes": _cmd_scenes, "validate": _cmd_validate,
+             "schema": _cmd_schema}
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -28,9 +28,12 @@ Temperatures: min / mean / max of the snow particles.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+
+from .physics import SNOW
 
 WALL_AXES = ((0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1))  # (axis, upper side) of x-, x+, y-, y+, z-, z+
 
@@ -138,6 +141,30 @@ def bonded_components(x, v, body, n_bodies, d, u_tol, lo, hi, walled, s):
     return root, body_root, _find(parent, ground)
 
 
+@dataclass(frozen=True)
+class MetricsParams:
+    """What the metrics measure with (static).
+
+    spacing: s [m]; bond_distance: d = (1 + sintering.reach) s [m]; velocity_tolerance: u_tol of
+    snow-body bonds [m/s] (metrics.velocity_tolerance); lo, hi: domain corners [m], float64 (3,);
+    walled: (6,) int8 flags of the wall faces.
+    """
+
+    spacing: float
+    bond_distance: float
+    velocity_tolerance: float
+    lo: np.ndarray
+    hi: np.ndarray
+    walled: np.ndarray
+
+    @classmethod
+    def from_config(cls, c: dict, sph) -> MetricsParams:
+        return cls(spacing=float(sph.spacing), bond_distance=float((1.0 + c["sintering"]["reach"]) * sph.spacing),
+                   velocity_tolerance=float(c["metrics"]["velocity_tolerance"]),
+                   lo=np.asarray(sph.lo, dtype=np.float64), hi=np.asarray(sph.hi, dtype=np.float64),
+                   walled=np.asarray(sph.walled, dtype=np.int8))
+
+
 class AdhesionMetrics:
     """Measures the metrics of the module doc on states of one simulation.
 
@@ -145,13 +172,11 @@ class AdhesionMetrics:
     dict per measurement; :meth:`summary` condenses them for ``summary.json``.
     """
 
-    def __init__(self, model, body_names: list[str], velocity_tolerance: float):
-        self.s = float(model.spacing)
-        self.d = float(model.sintering_reach)
-        self.u_tol = float(velocity_tolerance)
-        self.lo = np.asarray(model.lo, dtype=np.float64)
-        self.hi = np.asarray(model.hi, dtype=np.float64)
-        self.walled = np.asarray(model.walled, dtype=np.int8)
+    def __init__(self, params: MetricsParams, body_names: list[str]):
+        self.s = params.spacing
+        self.d = params.bond_distance
+        self.u_tol = params.velocity_tolerance
+        self.lo, self.hi, self.walled = params.lo, params.hi, params.walled
         self.body_names = list(body_names)
         self.ncol = np.maximum(np.ceil((self.hi[:2] - self.lo[:2]) / self.s).astype(np.int64), 1)
         self.H0 = None
@@ -181,12 +206,15 @@ class AdhesionMetrics:
         nb_ = len(self.body_names)
         root, body_root, ground = bonded_components(x, v, body, nb_, self.d, self.u_tol, self.lo, self.hi,
                                                     self.walled, self.s)
-        snow = body < 0
+        snow = np.asarray(state.phase) == SNOW
         grounded = snow & (root == ground)
         row = {"frame": int(frame), "time": float(state.time)}
         carried = np.zeros(len(x), dtype=bool)
         for b, name in enumerate(self.body_names):
-            sel = snow & ~grounded & ~carried & (root == body_root[b]) if body_root[b] != ground else np.zeros_like(snow)
+            if body_root[b] != ground:
+                sel = snow & ~grounded & ~carried & (root == body_root[b])
+            else:
+                sel = np.zeros_like(snow)
             carried |= sel
             row[f"attached_mass[{name}]"] = float(m[sel].sum())
             row[f"attached_count[{name}]"] = int(sel.sum())

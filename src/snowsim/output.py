@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .model import MATERIAL_NAMES
+from .physics import PHASE_NAMES, SNOW
 
-FRAME_FIELDS = ("x", "v", "rho", "p", "material", "body", "T")
+FRAME_FIELDS = {"x": "x", "v": "v", "rho": "rho", "p": "p", "material": "phase", "body": "body", "T": "T"}
+"""Frame array name -> state field (``material`` is the phase index, named by ``material_names``)."""
 
 
 class OutputError(OSError):
@@ -66,14 +67,13 @@ class RunWriter:
         except OSError as e:
             raise OutputError(f"{self.dir}: cannot create the output folder ({e.strerror})") from None
         _atomic_write_bytes(self.dir / "scene.resolved.toml", sim.scene.to_toml().encode())
-        self.dtype = sim.model.dtype
 
     def write_frame(self, k: int, state):
         """One frame, particles in fixed id order (row k is particle k in every frame)."""
-        arrays = {name: state.by_id(name) for name in FRAME_FIELDS}
+        arrays = {key: state.by_id(name) for key, name in FRAME_FIELDS.items()}
         arrays["time"] = np.asarray(state.time, dtype=np.float64)
         arrays["frame"] = np.asarray(k, dtype=np.int64)
-        arrays["material_names"] = np.asarray(MATERIAL_NAMES)
+        arrays["material_names"] = np.asarray(PHASE_NAMES)
         b = state.bodies
         arrays["body_names"] = np.asarray(b.names if b.n else [], dtype=str)
         arrays["body_position"] = b.X.copy()
@@ -119,7 +119,7 @@ def _stats(a: np.ndarray) -> dict:
 def field_stats(state) -> dict:
     """min / max / mean of the key fields of the current state (T per material)."""
     speed = np.sqrt((state.v.astype(np.float64) ** 2).sum(axis=1))
-    snow = state.body < 0
+    snow = state.phase == SNOW
     return {
         "rho": _stats(state.rho[snow]),
         "p": _stats(state.p[snow]),

@@ -46,7 +46,8 @@ def _camera(lo, hi, azimuth=35.0, elevation=25.0):
 def list_frames(out: Path):
     frames = sorted((out / "frames").glob("frame_*.npz"))
     if not frames:
-        raise RenderError(f"{out}: no frames (expected {out}/frames/frame_00000.npz ...): is this a snowsim run folder?")
+        raise RenderError(f"{out}: no frames (expected {out}/frames/frame_00000.npz ...): "
+                          "is this a snowsim run folder?")
     return frames
 
 

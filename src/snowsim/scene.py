@@ -286,7 +286,8 @@ def _value(v: Any, f: Field, name: str, file: str):
             raise SceneError(file, name, f"lists a face twice: {v!r}")
         return list(v)
     if k == "curve":
-        ok = isinstance(v, list) and all(isinstance(p, list) and len(p) == 2 and all(_is_number(c) for c in p) for p in v)
+        ok = isinstance(v, list) and all(isinstance(p, list) and len(p) == 2 and all(_is_number(c) for c in p)
+                                         for p in v)
         if not ok:
             raise SceneError(file, name, f"must be an array of [t, value] pairs of numbers ({f.unit}), got {v!r}")
         for i, (t, y) in enumerate(v):
@@ -303,7 +304,11 @@ def _cross_checks(cfg: dict, file: str):
 
     sim, dom, snow = cfg["simulation"], cfg["domain"], cfg["snow"]
     if sim["dt_min"] > sim["dt_max"]:
-        raise SceneError(file, "simulation.dt_min", f"must be <= simulation.dt_max ({sim['dt_max']!r}), got {sim['dt_min']!r}")
+        raise SceneError(file, "simulation.dt_min",
+                         f"must be <= simulation.dt_max ({sim['dt_max']!r}), got {sim['dt_min']!r}")
+    visc = snow["viscosity"]
+    if visc["eta_updates"] < 0:  # -1, automatic (schema): the implicit pressure's larger steps need 8
+        visc["eta_updates"] = 8 if sim["pressure_solver"] == "implicit" else 0
     lo, hi = dom["min"], dom["max"]
     h = snow["spacing"] * snow["smoothing_ratio"]
     for a in range(3):
@@ -320,12 +325,14 @@ def _cross_checks(cfg: dict, file: str):
         name = f"regions[{i}]"
         for a in range(3):
             if not r["max"][a] > r["min"][a]:
-                raise SceneError(file, f"{name}.max[{a}]", f"must be greater than {name}.min[{a}] ({r['min'][a]!r}), got {r['max'][a]!r}")
+                raise SceneError(file, f"{name}.max[{a}]",
+                                 f"must be greater than {name}.min[{a}] ({r['min'][a]!r}), got {r['max'][a]!r}")
             if r["min"][a] < lo[a] - eps or r["max"][a] > hi[a] + eps:
                 raise SceneError(file, name, f"box {r['min']}..{r['max']} must lie inside the domain {lo}..{hi}")
         count = len(region_points(r, snow["spacing"]))
         if count == 0:
-            raise SceneError(file, name, f"holds no particle at spacing {snow['spacing']:g} m (box thinner than the spacing)")
+            raise SceneError(file, name,
+                             f"holds no particle at spacing {snow['spacing']:g} m (box thinner than the spacing)")
         total += count
         if total > MAX_PARTICLES:
             raise SceneError(file, "regions", f"more than {MAX_PARTICLES} particles requested; raise snow.spacing")
@@ -351,7 +358,8 @@ def _cross_checks(cfg: dict, file: str):
         starts = [ph["start"] for ph in b["script"]]
         for k in range(1, len(starts)):
             if not starts[k] > starts[k - 1]:
-                raise SceneError(file, f"{name}.script[{k}].start", f"must be later than the phase before ({starts[k - 1]!r}), got {starts[k]!r}")
+                raise SceneError(file, f"{name}.script[{k}].start",
+                                 f"must be later than the phase before ({starts[k - 1]!r}), got {starts[k]!r}")
         if b["motion"] == "scripted" and (not starts or starts[0] > 0):
             raise SceneError(file, f"{name}.script", "a 'scripted' body needs a phase starting at 0 "
                              "(or use motion = 'dynamic' to fall freely until the first phase)")

@@ -73,7 +73,8 @@ def load_height_map(path: Path) -> np.ndarray:
         raise HeightMapError(f"height map not found: {path}")
     suffix = path.suffix.lower()
     if suffix not in HEIGHT_MAP_SUFFIXES:
-        raise HeightMapError(f"unsupported height-map type '{path.suffix}' ({path}); allowed: {', '.join(HEIGHT_MAP_SUFFIXES)}")
+        raise HeightMapError(f"unsupported height-map type '{path.suffix}' ({path}); "
+                             f"allowed: {', '.join(HEIGHT_MAP_SUFFIXES)}")
     return _load_cached(str(path), path.stat().st_mtime_ns)
 
 

@@ -1,16 +1,14 @@
 """Compiled kernels: one module per force family, named after its method.
 
 Every function here takes flat NumPy arrays (never objects) and is compiled
-with Numba.  Parallel loops write only to their own particle's slot.
+with Numba; the stages (``snowsim.stages``) are their launchers.  Parallel
+loops write only to their own particle's slot.
 
 Which kernels are parallel: those with a neighbour loop, the per-iteration
 kernels of the conjugate-gradient solve and the yield laws (``parallel=True``);
-the once-per-step elementwise kernels (kick, drift, clamps, copies) are serial.
-A serial kernel compiles in 0.11 s against 0.34 s for the same loop with
-``parallel=True`` (cold JIT of the 512-particle block 29.0 -> 21.9 s together
-with the permutation rewrite in ``neighbours_grid``), and at scene sizes (a
-few thousand particles) it runs faster than the 3.7 us a parallel launch
-costs; at 274 k particles the block ran no slower (docs/performance.md).
+the once-per-step elementwise kernels (kick, drift, clamps, copies) are serial,
+because a serial kernel compiles about three times faster and, at scene sizes,
+runs faster than a parallel launch costs (docs/performance.md).
 """
 
 FASTMATH = {"reassoc", "contract", "arcp", "nsz"}  # a set: Numba accepts no frozenset
@@ -28,3 +26,16 @@ its rewrite); the neighbour scan and the coupling gained nothing and stay
 without.  Numba's cache keys on each kernel's own file: after editing these
 flags delete ``physics/__pycache__`` or the old machine code is reused.
 """
+
+SNOW = 0
+"""Phase index of snow particles (``State.phase``)."""
+
+OBJECT = 1
+"""Phase index of rigid-body (object) particles: they move with their body, every kernel that
+treats "the material" (pressure mobility, viscosity rows, contacts) tests ``phase == OBJECT``.
+A new phase (meltwater, index 2) is then material in every kernel that does not test for it
+explicitly.  Kernels read these as compile-time constants (Numba freezes module globals): after
+changing one delete ``physics/__pycache__``."""
+
+PHASE_NAMES = ("snow", "object")
+"""Names of the phase indices, written to every frame (``material_names``)."""

@@ -34,6 +34,7 @@ import math
 
 from numba import njit, prange
 
+from . import OBJECT
 from .coupling_bell2005 import pair_contact
 from .sym3 import store6, sym3_apply, sym3_inverse
 from .walls_bell2005 import wall_face
@@ -73,7 +74,7 @@ def _add9(s, e):
 
 
 @njit(parallel=True, cache=True)
-def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, lo, hi,
+def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, lo, hi,
                               walled, wall_friction, acc_c, dt, v_out, amat, minv):
     """v_out[i] = v_i + dv_i for snow particles (see the module docstring), v_out[i] = v_other_i for objects [m/s].
 
@@ -87,7 +88,7 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
     pressure's) passes the contacts as A_i^-1 dv' (``pressure_implicit_euler``).
     """
     for i in prange(x.shape[0]):
-        if body[i] >= 0:
+        if phase[i] == OBJECT:
             v_out[i, 0] = v_other[i, 0]
             v_out[i, 1] = v_other[i, 1]
             v_out[i, 2] = v_other[i, 2]
@@ -123,7 +124,7 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
         # object particles (moving with their body)
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if body[j] < 0:
+            if phase[j] != OBJECT:
                 continue
             ov, nx, ny, nz, wx, wy, wz, vn, kd, kt, fn = pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t)
             if ov <= 0.0 or fn <= 0.0:
@@ -142,7 +143,7 @@ def implicit_contact_velocity(x, v, v_other, m, body, friction, nbr_start, nbr, 
 
 
 @njit(parallel=True, cache=True)
-def implicit_contact_reaction(x, v, v_new, m, body, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, dt,
+def implicit_contact_reaction(x, v, v_new, m, phase, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, dt,
                               force_obj, damp):
     """force_obj[i] -= the implicit part of the pair forces on object particle i [N].
 
@@ -159,7 +160,7 @@ def implicit_contact_reaction(x, v, v_new, m, body, friction, nbr_start, nbr, ra
     Snow rows of damp are not touched.
     """
     for i in prange(x.shape[0]):
-        if body[i] < 0:
+        if phase[i] != OBJECT:
             continue
         fx = 0.0
         fy = 0.0
@@ -167,7 +168,7 @@ def implicit_contact_reaction(x, v, v_new, m, body, friction, nbr_start, nbr, ra
         d = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # damping, summed over the pushing pairs
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if body[j] >= 0:
+            if phase[j] == OBJECT:
                 continue
             # the pair seen from the snow particle j: n from the object particle to it, w = v_j - v_i
             ov, nx, ny, nz, wx, wy, wz, vn, kd, kt, fn = pair_contact(x, v, m, j, i, radius, k_r, zeta, zeta_t)

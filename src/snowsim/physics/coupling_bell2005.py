@@ -19,6 +19,8 @@ import math
 
 from numba import njit, prange
 
+from . import OBJECT
+
 
 @njit(inline="always", cache=True)
 def pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t):
@@ -46,16 +48,16 @@ def pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t):
 
 
 @njit(parallel=True, cache=True)
-def coupling_forces(x, v, m, body, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, acc, force_obj):
+def coupling_forces(x, v, m, phase, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, acc, force_obj):
     """Snow i: acc[i] += F_i / m_i.  Object i: force_obj[i] = F_i [N] (overwritten)."""
     for i in prange(x.shape[0]):
-        snow_i = body[i] < 0
+        snow_i = phase[i] != OBJECT
         fx = 0.0
         fy = 0.0
         fz = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if (body[j] < 0) == snow_i:
+            if (phase[j] != OBJECT) == snow_i:
                 continue
             ov, nx, ny, nz, wx, wy, wz, vn, kd, kt, fn = pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t)
             if ov <= 0.0:

@@ -19,7 +19,7 @@ matter), mapped piecewise linearly through three calibration points:
 * ``f_0 = EXPOSURE_DEADBAND`` -> o = 0 (the slight deficit of disordered or
   rounded interior particles does not count as air),
 * ``f_flat`` -> o = 1/2: the deficit of the top layer of a cubic lattice (a flat
-  free surface), computed from the lattice sum (``model.flat_surface_density``),
+  free surface), computed from the lattice sum (``sph_kernels_mueller2003.flat_surface_density``),
 * ``f_lone = 1 - m W_poly6(0) / rho_0`` -> o = 1: a lone particle,
 
 clamped to [0, 1].  A particle deep in snow or in a body has o = 0, a lone
@@ -32,11 +32,17 @@ import math
 from numba import njit, prange
 
 from . import FASTMATH
-
-from .sph_kernels_mueller2003 import visc_laplacian
+from .sph_kernels_mueller2003 import flat_surface_density, poly6_coef, visc_laplacian
 
 EXPOSURE_DEADBAND = 0.02
 """Kernel-fill deficit (fraction of rho_0) below which a particle counts as not exposed."""
+
+
+def exposure_calibration(spacing: float, h: float, mass: float, rho0: float) -> tuple[float, float]:
+    """(f_flat, f_lone): the kernel-fill deficits of a flat lattice surface and of a lone particle."""
+    f_flat = 1.0 - flat_surface_density(spacing, h, mass) / rho0
+    f_lone = 1.0 - mass * poly6_coef(h) * h**6 / rho0
+    return f_flat, f_lone
 
 
 @njit(inline="always", cache=True)
@@ -91,7 +97,7 @@ def air_temperature(curve, constant, t):
         return constant
     if t <= curve[0][0]:
         return curve[0][1]
-    for (t0, y0), (t1, y1) in zip(curve, curve[1:]):
+    for (t0, y0), (t1, y1) in zip(curve, curve[1:], strict=False):
         if t <= t1:
             return y0 + (y1 - y0) * (t - t0) / (t1 - t0)
     return curve[-1][1]

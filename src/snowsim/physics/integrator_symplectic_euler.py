@@ -7,6 +7,8 @@ import math
 
 from numba import njit
 
+from . import OBJECT
+
 
 @njit(cache=True)
 def max_speed_and_acceleration(v, acc):
@@ -62,18 +64,18 @@ def min_ratio(rho, eta):
 
 
 @njit(cache=True)
-def zero_on_objects(a, body):
-    """a[i] = 0 where body[i] >= 0 (object particles)."""
+def zero_on_objects(a, phase):
+    """a[i] = 0 where phase[i] == OBJECT (object particles)."""
     for i in range(a.shape[0]):
-        if body[i] >= 0:
+        if phase[i] == OBJECT:
             a[i] = 0.0
 
 
 @njit(cache=True)
-def object_particle_forces(m, acc, gravity, body, force_obj, out):
+def object_particle_forces(m, acc, gravity, phase, force_obj, out):
     """out[i] = m_i (acc_i - g) + force_obj_i for object particles, 0 for snow [N]."""
     for i in range(m.shape[0]):
-        if body[i] < 0:
+        if phase[i] != OBJECT:
             for c in range(3):
                 out[i, c] = 0.0
         else:

@@ -35,7 +35,7 @@ through their contact springs as in the explicit scheme.
 import numpy as np
 from numba import njit, prange
 
-from . import FASTMATH
+from . import FASTMATH, OBJECT
 from .pressure_mueller2003 import pressure_gravity_acceleration
 from .sym3 import sym3_apply
 
@@ -43,7 +43,7 @@ ZERO3 = np.zeros(3)
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def pressure_system(rho, m, v, body, minv, nbr_start, nbr, grad_w, rho0, dt, scale, inv_k, source, diag):
+def pressure_system(rho, m, v, phase, minv, nbr_start, nbr, grad_w, rho0, dt, scale, inv_k, source, diag):
     """source[i] = rho_i + dt rho_i sum_j (v_i - v_j) . grad_w_ij - rho_0 [kg/m^3]; diag[i] = d_i [kg/(m^3 Pa)].
 
     grad_w[k] = V_j grad W_ij of pair k = (i, j); v is the velocity after every force but pressure;
@@ -64,9 +64,9 @@ def pressure_system(rho, m, v, body, minv, nbr_start, nbr, grad_w, rho0, dt, sca
             gx += wx
             gy += wy
             gz += wz
-            if body[j] < 0:
+            if phase[j] != OBJECT:
                 s2 += _quad(minv, j, wx, wy, wz) / m[j]
-        gg = _quad(minv, i, gx, gy, gz) if body[i] < 0 else 0.0
+        gg = _quad(minv, i, gx, gy, gz) if phase[i] != OBJECT else 0.0
         source[i] = rho[i] * (1.0 + dt * div) - rho0
         diag[i] = inv_k + half * (gg + m[i] * s2)
 
@@ -113,10 +113,10 @@ def _quad(minv, i, x, y, z):
 
 
 @njit(cache=True)
-def effective_acceleration(a, minv, body, out):
+def effective_acceleration(a, minv, phase, out):
     """out[i] = M_i a_i for snow particles, 0 for object particles (whose velocity the body sets)."""
     for i in range(a.shape[0]):
-        if body[i] >= 0:
+        if phase[i] == OBJECT:
             out[i, 0] = 0.0
             out[i, 1] = 0.0
             out[i, 2] = 0.0
@@ -170,7 +170,7 @@ class ImplicitPressure:
         self.last_error = 0.0
         self.last_converged = True
 
-    def solve(self, rho, m, v, body, nbr_start, nbr, grad_w, rho0, stiffness, scale, clamp, dt, p):
+    def solve(self, rho, m, v, phase, nbr_start, nbr, grad_w, rho0, stiffness, scale, clamp, dt, p):
         """Solve for the end-of-step pressure p [Pa] (in place; its contents are the warm start).
 
         ``self.minv`` is each particle's contact mobility M_i (identity unless
@@ -183,7 +183,7 @@ class ImplicitPressure:
         Returns the number of sweeps.
         """
         inv_k = 1.0 / stiffness
-        pressure_system(rho, m, v, body, self.minv, nbr_start, nbr, grad_w, rho0, dt, scale, inv_k, self.source,
+        pressure_system(rho, m, v, phase, self.minv, nbr_start, nbr, grad_w, rho0, dt, scale, inv_k, self.source,
                         self.diag)
         clamp_start(p, clamp)
         target = self.tol * rho0
@@ -191,7 +191,7 @@ class ImplicitPressure:
         err = np.inf
         while it < self.max_iter:
             pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, self.a_p)
-            effective_acceleration(self.a_p, self.minv, body, self.a_eff)
+            effective_acceleration(self.a_p, self.minv, phase, self.a_eff)
             err_sum, count = pressure_jacobi_sweep(rho, p, self.a_eff, nbr_start, nbr, grad_w, self.source,
                                                    self.diag, dt, inv_k, self.OMEGA, clamp, self.p_new)
             p[:] = self.p_new
@@ -203,7 +203,7 @@ class ImplicitPressure:
         self.last_error = err / rho0
         self.last_converged = bool(err <= target)
         pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, self.a_p)
-        effective_acceleration(self.a_p, self.minv, body, self.a_eff)
+        effective_acceleration(self.a_p, self.minv, phase, self.a_eff)
         integ_add(v, self.a_eff, dt)
         return it
 

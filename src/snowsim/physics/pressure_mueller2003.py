@@ -25,7 +25,6 @@ Gravity ``f_i^g = rho_i g`` is added as the acceleration ``g``.
 from numba import njit, prange
 
 from . import FASTMATH
-
 from .sph_kernels_mueller2003 import w_poly6
 
 PRESSURE_FORMS = {

@@ -34,7 +34,6 @@ from numba import njit, prange
 from . import FASTMATH
 
 
-
 @njit(cache=True)
 def sintering_activity(T, t_cold, t_warm, theta):
     """theta[i] = clamp((T_i - T_cold) / (T_warm - T_cold), 0, 1)."""

@@ -42,7 +42,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from . import FASTMATH
+from . import FASTMATH, OBJECT
 from .sym3 import store6, sym3_apply, sym3_inverse
 
 GAMMA_FLOOR = 1e-12
@@ -222,7 +222,8 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
         f = 0.5 * vi * vi
         md = m[i] / dt
         if use_ac:
-            a0, a1, a2, a3, a4, a5 = md * ac[i, 0], md * ac[i, 1], md * ac[i, 2], md * ac[i, 3], md * ac[i, 4], md * ac[i, 5]
+            a0, a1, a2 = md * ac[i, 0], md * ac[i, 1], md * ac[i, 2]
+            a3, a4, a5 = md * ac[i, 3], md * ac[i, 4], md * ac[i, 5]
         else:
             a0, a1, a2, a3, a4, a5 = md, 0.0, 0.0, md, 0.0, md
         a0 += f * b0
@@ -253,17 +254,17 @@ def operator_finish(m, u, a_visc, inv_dt, use_ac, ac, out):
 
 
 @njit(parallel=True, cache=True)
-def cg_init(m, v_star, inv_dt, use_ac, ac, au, pinv, body, r, z, p):
+def cg_init(m, v_star, inv_dt, use_ac, ac, au, pinv, phase, r, z, p):
     """r = b - A u with b = m v*/dt (m C v*/dt with ``use_ac``); z = p = P r (P: ``block_preconditioner``).
     Returns (r.z, b.P b).
 
-    Rows of object particles (body >= 0) are fixed velocities, not unknowns:
+    Rows of object particles (phase OBJECT) are fixed velocities, not unknowns:
     their residual is 0, so search directions never change them.
     """
     rz = 0.0
     bb = 0.0
     for i in prange(r.shape[0]):
-        free = 1.0 if body[i] < 0 else 0.0
+        free = 1.0 if phase[i] != OBJECT else 0.0
         wx, wy, wz = v_star[i, 0], v_star[i, 1], v_star[i, 2]
         if use_ac:
             wx, wy, wz = sym3_apply(ac, i, wx, wy, wz)
@@ -290,11 +291,11 @@ def dot3(a, b):
 
 
 @njit(parallel=True, cache=True)
-def cg_update(alpha, p, ap, pinv, body, u, r, z):
+def cg_update(alpha, p, ap, pinv, phase, u, r, z):
     """u += alpha p; r -= alpha A p (free rows only); z = P r.  Returns r.z."""
     rz = 0.0
     for i in prange(u.shape[0]):
-        free = 1.0 if body[i] < 0 else 0.0
+        free = 1.0 if phase[i] != OBJECT else 0.0
         for c in range(3):
             u[i, c] += alpha * p[i, c]
             r[i, c] -= alpha * ap[i, c] * free
@@ -314,7 +315,7 @@ def cg_direction(beta, z, p):
 
 
 @njit(cache=True)
-def restore_momentum(m, v_star, u, body):
+def restore_momentum(m, v_star, u, phase):
     """Shift the snow's u uniformly so that sum m u = sum m v* over snow particles.
 
     The exact backward-Euler solution conserves momentum (the pair forces are
@@ -325,31 +326,31 @@ def restore_momentum(m, v_star, u, body):
     mt = 0.0
     d = np.zeros(3)
     for i in range(m.shape[0]):
-        if body[i] < 0:
+        if phase[i] != OBJECT:
             mt += m[i]
             for c in range(3):
                 d[c] += m[i] * (v_star[i, c] - u[i, c])
     if mt > 0.0:
         for i in range(m.shape[0]):
-            if body[i] < 0:
+            if phase[i] != OBJECT:
                 for c in range(3):
                     u[i, c] += d[c] / mt
 
 
 @njit(cache=True)
-def warm_guess(v_star, a_prev, dt, body, u):
+def warm_guess(v_star, a_prev, dt, phase, u):
     """u = v* + dt a_prev on snow rows (a_prev: the viscous acceleration of the last step), v* on objects."""
     for i in range(u.shape[0]):
-        c = dt if body[i] < 0 else 0.0
+        c = dt if phase[i] != OBJECT else 0.0
         for k in range(3):
             u[i, k] = v_star[i, k] + c * a_prev[i, k]
 
 
 @njit(cache=True)
-def viscous_change(v_star, u, inv_dt, body, a_out):
+def viscous_change(v_star, u, inv_dt, phase, a_out):
     """a_out = (u - v*) / dt on snow rows, 0 on objects: the viscous acceleration this step applied."""
     for i in range(u.shape[0]):
-        c = inv_dt if body[i] < 0 else 0.0
+        c = inv_dt if phase[i] != OBJECT else 0.0
         for k in range(3):
             a_out[i, k] = (u[i, k] - v_star[i, k]) * c
 
@@ -383,7 +384,7 @@ class ImplicitViscosity:
         stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
         operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, out)
 
-    def _iterate(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, body, u, rz, target, it):
+    def _iterate(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, phase, u, rz, target, it):
         """CG iterations from the state in r, z, p until r.z <= target or max_iter; returns (r.z, it)."""
         while rz > target and it < self.max_iter:
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
@@ -391,17 +392,17 @@ class ImplicitViscosity:
             if not pap > 0.0:
                 break
             alpha = rz / pap
-            rz_new = cg_update(alpha, self.p, self.ap, self.pinv, body, u, self.r, self.z)
+            rz_new = cg_update(alpha, self.p, self.ap, self.pinv, phase, u, self.r, self.z)
             cg_direction(rz_new / rz, self.z, self.p)
             rz = rz_new
             it += 1
         return rz, it
 
-    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, body, a_prev=None, contact=None,
-              update_eta=None, eta_updates=0):
+    def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, phase, a_prev=None, contact=None,
+              yield_law=None, eta_updates=0):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
-        Rows with body >= 0 keep u = v* (object particles; viscosity does not
+        Rows with phase OBJECT keep u = v* (object particles; viscosity does not
         couple them to the snow).  The tolerance is relative to the residual at
         u = v* (the viscous force at v*).  a_prev, if given, is the viscous
         acceleration of the previous step (same particle order): the solve then
@@ -417,8 +418,9 @@ class ImplicitViscosity:
         contacts and viscosity together, and the momentum is not restored (the
         walls take momentum).
 
-        update_eta(gradv, eta), if given with eta_updates > 0, recomputes eta in
-        place from a velocity gradient (the yield model): after the solve, eta
+        yield_law, if given with eta_updates > 0, recomputes eta in place from a
+        velocity gradient, ``yield_law.evaluate(gradv, phase, eta)`` (the scene's
+        yield model, ``stages.viscosity.YieldLaw``): after the solve, eta
         is taken from the new u and the solve continues from u, up to
         ``eta_updates`` times, until u already satisfies the tolerance with the
         eta of its own shear rate (Picard iteration on eta: eta consistent with
@@ -432,38 +434,40 @@ class ImplicitViscosity:
         block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.pinv)
         u[:] = v_star
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-        rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z, self.p)
+        rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, phase, self.r, self.z, self.p)
         # stop when the preconditioned residual has dropped by ``tol`` relative to the
         # residual at u = v* (the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
         if a_prev is not None and rz > target:
-            warm_guess(v_star, a_prev, dt, body, u)
+            warm_guess(v_star, a_prev, dt, phase, u)
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-            rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z, self.p)
+            rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, phase, self.r, self.z,
+                                 self.p)
             if rz_warm < rz:
                 rz = rz_warm
             else:  # the old change is no help (e.g. right after an impact): start from v* again
                 u[:] = v_star
                 self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-                rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z, self.p)
-        rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, body, u, rz, target, 0)
+                rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, phase, self.r, self.z,
+                                self.p)
+        rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, phase, u, rz, target, 0)
         self.last_eta_updates = 0
-        for _ in range(eta_updates if update_eta is not None else 0):
+        for _ in range(eta_updates if yield_law is not None else 0):
             velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
-            update_eta(self.gradv, eta)
+            yield_law.evaluate(self.gradv, phase, eta)
             self.last_eta_updates += 1
             viscous_stress(self.gradv, eta, self.tau)
             stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
             operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, self.ap)
-            rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, body, self.r, self.z,
+            rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, phase, self.r, self.z,
                             self.p)
             if rz <= target:  # u is the solution for the eta of its own shear rate
                 break
-            rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, body, u, rz, target, it)
+            rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, phase, u, rz, target, it)
         if not self._use_ac:
-            restore_momentum(m, v_star, u, body)
+            restore_momentum(m, v_star, u, phase)
         if a_prev is not None:
-            viscous_change(v_star, u, inv_dt, body, a_prev)
+            viscous_change(v_star, u, inv_dt, phase, a_prev)
         self.last_iterations = it
         self.last_converged = bool(rz <= target)
         return it

@@ -21,7 +21,10 @@ the run summary; in a healthy run it stays 0.
 
 import math
 
+import numpy as np
 from numba import njit, prange
+
+from .sph_kernels_mueller2003 import flat_surface_density, lattice_density
 
 
 @njit(inline="always", cache=True)
@@ -113,13 +116,13 @@ def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho
     A ghost plane at distance z contributes ``plane_coef (h^2 - z^2)^4``, the
     poly6 kernel integrated over a plane of particles (areal density 1/s^2);
     ``plane_coef`` is calibrated so that a particle of a lattice resting on a
-    wall gets exactly rho_0 (``model.wall_plane_coef``).  Near an edge or a
+    wall gets exactly rho_0 (``wall_plane_coef``).  Near an edge or a
     corner the ghost regions of two or three walls overlap; with f_k the
     ghost fraction (rho_k / rho_0) of wall k they are combined as
     ``rho_0 (sum_k f_k - gamma sum_{k<l} f_k f_l)`` (inclusion-exclusion with
     the overlap estimated from the product, gamma = ``edge_coef`` calibrated so
     that a lattice particle in an edge gets exactly rho_0,
-    ``model.wall_edge_coef``).  Summing alone counts the overlap twice and
+    ``wall_edge_coef``).  Summing alone counts the overlap twice and
     pushes edge particles off the walls.  Without the ghost density, particles
     within h of a wall would lack density, carry no pressure and the interior
     would have to carry their weight.
@@ -138,3 +141,26 @@ def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho
                 s1 += f
         if s1 > 0.0:
             rho[i] += rho0 * max(s1 - edge_coef * s2, 0.0)
+
+
+# Calibration of ``wall_density`` (lattice sums, computed once per scene).
+
+def wall_edge_coef(rho0: float, spacing: float, h: float, mass: float, plane_coef: float) -> float:
+    """gamma of ``walls_bell2005.wall_density``: a lattice particle in the edge of two
+    walls (s/2 from each) gets rho0 = rho_edge + rho0 (2 f - gamma f^2)."""
+    k = int(math.ceil(h / spacing))
+    z = spacing + spacing * np.arange(k + 2)
+    f = plane_coef * np.where(z < h, (h * h - z * z) ** 4, 0.0).sum() / rho0
+    edge = lattice_density(spacing, h, mass, 2) / rho0
+    return (edge + 2 * f - 1.0) / (f * f)
+
+
+def wall_plane_coef(rho0: float, spacing: float, h: float, mass: float) -> float:
+    """Factor of ``walls_bell2005.wall_density`` that makes the first layer of a
+    cubic lattice resting on a wall (centres s/2 from it) have density rho0:
+    rho0 = (lattice sum over the half space) + coef * sum_k (h^2 - z_k^2)^4."""
+    k = int(math.ceil(h / spacing))
+    half = flat_surface_density(spacing, h, mass)
+    z = 0.5 * spacing + 0.5 * spacing + spacing * np.arange(k + 2)
+    planes = np.where(z < h, (h * h - z * z) ** 4, 0.0).sum()
+    return (rho0 - half) / planes

@@ -1,0 +1,120 @@
+"""The stages of a step and how a scene chooses them.
+
+``build`` returns the ordered stage list of paper §2.6 for a model: the
+variants (explicit or implicit pressure, contacts, viscosity) are looked up by
+the scene's names in the registries below, and families that are off (heat,
+sintering, viscosity, bodies) contribute no stage.  ``Simulation.step`` runs the
+list as it is.  How to add a stage: docs/architecture.md.
+"""
+
+from __future__ import annotations
+
+from .base import ContactLinearisation, Stage, StepData, StepStats
+from .bodies import BodyForces, BodyMotion
+from .contacts import (
+    ContactAcceleration,
+    ContactStart,
+    ImplicitContactBuffers,
+    ImplicitContactReaction,
+    ImplicitContactSolve,
+    PairContacts,
+    WallContacts,
+)
+from .heat import HeatRate, TemperatureUpdate
+from .integrator import CommitVelocity, Drift, Kick, Kinematics, SimulationError, TimeStep
+from .pressure import Density, EquationOfState, Gravity, ImplicitPressureSolve, PressureGravity
+from .sintering import Sintering
+from .sph import CellSort, PairGradients
+from .viscosity import ExplicitViscosity, ImplicitViscositySolve, ViscosityFromVelocity, YieldLaw
+
+__all__ = ["ContactLinearisation", "SimulationError", "Stage", "StepData", "StepStats", "TimeStep", "build",
+           "CONTACT_SOLVERS", "PRESSURE_SOLVERS", "VISCOSITY_INTEGRATIONS"]
+
+
+class Plan:
+    """The stages of one step by where they go: ``forces`` (at the start-of-step state, before the
+    time step; ``measure_first``: the kinematics are measured before these), ``solves`` (after the
+    kick, in order), ``after_solves`` (once the velocity is final)."""
+
+    def __init__(self):
+        self.forces, self.measure_first, self.solves, self.after_solves = [], [], [], []
+
+
+def _explicit_pressure(model, plan: Plan):
+    plan.forces += [EquationOfState(model.sph, model.pressure)]
+    return [PressureGravity(model.sph, model.pressure, model.time)]
+
+
+def _implicit_pressure(model, plan: Plan):
+    plan.solves.append(("pressure", ImplicitPressureSolve(model.sph, model.pressure)))
+    return [Gravity(model.sph, model.pressure, model.time)]
+
+
+PRESSURE_SOLVERS = {"explicit": _explicit_pressure, "implicit": _implicit_pressure}
+"""simulation.pressure_solver -> adds its stages; returns the body-force stages (pressure and gravity)."""
+
+
+def _explicit_contacts(model, plan: Plan, bodies: bool):
+    stages = [WallContacts(model.sph, model.contacts)]
+    return stages + ([PairContacts(model.sph, model.contacts)] if bodies else [])
+
+
+def _implicit_contacts(model, plan: Plan, bodies: bool):
+    b = ImplicitContactBuffers()
+    plan.measure_first = [Kinematics()]  # the force limit must not see the contact accelerations
+    plan.solves.insert(0, ("contacts", ImplicitContactSolve(model.sph, model.contacts, b)))
+    plan.after_solves += ([ImplicitContactReaction(model.contacts, b)] if bodies else []) + [ContactAcceleration(b)]
+    stages = [ContactStart(b), WallContacts(model.sph, model.contacts, b)]
+    return stages + ([PairContacts(model.sph, model.contacts, b)] if bodies else [])
+
+
+CONTACT_SOLVERS = {"explicit": _explicit_contacts, "implicit": _implicit_contacts}
+"""simulation.contact_solver -> adds its stages; returns the contact-force stages."""
+
+
+def _explicit_viscosity(model, plan: Plan, bodies: bool):
+    return [ExplicitViscosity(model.sph, model.viscosity, bodies)]
+
+
+def _implicit_viscosity(model, plan: Plan, bodies: bool):
+    law = YieldLaw(model.viscosity, bodies)
+    plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law)))
+    return [ViscosityFromVelocity(law)]
+
+
+VISCOSITY_INTEGRATIONS = {False: _explicit_viscosity, True: _implicit_viscosity}
+"""snow.viscosity.integration == "implicit" -> adds its stages; returns the force stages."""
+
+
+def build(model) -> list[Stage]:
+    """The ordered stages of one step for ``model`` (paper §2.6):
+
+    sort + neighbours, density (+ equation of state), pair gradients, pressure and gravity,
+    sintering, contacts, viscosity, heat rates; time step; kick; the implicit solves (contacts,
+    pressure, viscosity) or the velocity taken as it is; contact reactions, forces on the bodies;
+    drift, temperatures, body motion.
+    """
+    sph, bodies = model.sph, model.n_bodies > 0
+    visc_on = model.viscosity.enabled
+    plan = Plan()
+    pressure = PRESSURE_SOLVERS[model.pressure_solver](model, plan)
+    contacts = CONTACT_SOLVERS[model.contact_solver](model, plan, bodies)
+    viscosity = VISCOSITY_INTEGRATIONS[model.viscosity.implicit](model, plan, bodies) if visc_on else []
+    forces = [CellSort(sph), Density(sph, model.pressure), *plan.forces, PairGradients(sph, visc_on and bodies),
+              *pressure]
+    if model.sintering_enabled:
+        forces.append(Sintering(sph, model.sintering))
+    forces += [*plan.measure_first, *contacts, *viscosity]
+    if model.heat_enabled:
+        forces.append(HeatRate(sph, model.heat))
+    if not plan.measure_first:
+        forces.append(Kinematics())
+    solves = [s for _, s in plan.solves]
+    if not any(name == "viscosity" for name, _ in plan.solves):
+        solves.append(CommitVelocity())
+    after = [*plan.after_solves] + ([BodyForces(sph)] if bodies else []) + [Drift(sph)]
+    if model.heat_enabled:
+        after.append(TemperatureUpdate())
+    if bodies:
+        after.append(BodyMotion(sph))
+    return [*forces, TimeStep(sph, model.time), Kick(), *solves, *after]

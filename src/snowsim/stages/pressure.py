@@ -1,0 +1,147 @@
+"""Density and pressure stages (Müller 2003), explicit or backward Euler, and gravity.
+
+Explicit (``simulation.pressure_solver = "explicit"``, the paper's scheme):
+``Density`` -> ``EquationOfState`` -> ``PressureGravity`` (pressure force and
+gravity into ``acc``); the step is bound by the CFL limit with the sound speed.
+Implicit: ``Density`` -> ``Gravity`` (gravity alone into ``acc``), and after the
+kick ``ImplicitPressureSolve`` (``physics.pressure_implicit_euler``), whose
+step is bound by particle motion and an acoustic Courant number instead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..physics import pressure_implicit_euler as pie
+from ..physics import pressure_mueller2003 as pm
+from ..physics.integrator_symplectic_euler import add_into
+from ..physics.walls_bell2005 import wall_density, wall_edge_coef, wall_plane_coef
+from ..state import FieldSpec
+from .base import Stage, StepData
+from .integrator import TimeStepParams
+from .sph import SPHParams
+
+
+@dataclass(frozen=True)
+class PressureParams:
+    """Equation of state, pressure force and its solver (static).
+
+    stiffness: k [m^2/s^2]; sound_speed: sqrt(k) [m/s]; clamp_negative: p >= 0; scale: factor of
+    Müller's pressure sum (``pm.PRESSURE_FORMS``); wall_plane_coef [kg/m^11], wall_edge_coef:
+    calibration of the walls' ghost density (``walls_bell2005.wall_plane_coef``, ``wall_edge_coef``);
+    implicit solve: tolerance (mean |residual| / rho0), min_iterations, max_iterations, courant
+    (acoustic limit dt <= courant h / c).
+    """
+
+    stiffness: float
+    sound_speed: float
+    clamp_negative: bool
+    scale: float
+    wall_plane_coef: float
+    wall_edge_coef: float
+    tolerance: float
+    min_iterations: int
+    max_iterations: int
+    courant: float
+
+    @classmethod
+    def from_config(cls, c: dict, sph: SPHParams) -> PressureParams:
+        snow, sim = c["snow"], c["simulation"]
+        k = snow["stiffness"]
+        plane = wall_plane_coef(sph.rho0, sph.spacing, sph.h, sph.mass)
+        return cls(stiffness=k, sound_speed=math.sqrt(k), clamp_negative=snow["negative_pressure"] == "clamp",
+                   scale=pm.PRESSURE_FORMS[snow["pressure_force"]], wall_plane_coef=plane,
+                   wall_edge_coef=wall_edge_coef(sph.rho0, sph.spacing, sph.h, sph.mass, plane),
+                   tolerance=sim["pressure_tolerance"], min_iterations=sim["pressure_min_iterations"],
+                   max_iterations=sim["pressure_max_iterations"], courant=sim["implicit_courant"])
+
+
+class Density(Stage):
+    """rho by summation over the neighbours (snow and object particles alike) plus the walls' ghost
+    lattice (``walls_bell2005.wall_density``)."""
+
+    name = "density"
+
+    def __init__(self, sph: SPHParams, pressure: PressureParams):
+        self.sph, self.pr = sph, pressure
+
+    def apply(self, state, step: StepData):
+        sph, pr = self.sph, self.pr
+        pm.density_summation(state.x, state.m, step.nbr_start, step.nbr, sph.h * sph.h, sph.poly6_coef, state.rho)
+        wall_density(state.x, sph.lo, sph.hi, sph.walled, sph.h, sph.spacing, pr.wall_plane_coef,
+                     pr.wall_edge_coef, sph.rho0, state.rho)
+
+
+class EquationOfState(Stage):
+    """p = k (rho - rho0), clamped at 0 by default (explicit pressure)."""
+
+    name = "equation_of_state"
+
+    def __init__(self, sph: SPHParams, pressure: PressureParams):
+        self.sph, self.pr = sph, pressure
+
+    def apply(self, state, step: StepData):
+        pm.equation_of_state(state.rho, self.sph.rho0, self.pr.stiffness, self.pr.clamp_negative, state.p)
+
+
+class PressureGravity(Stage):
+    """acc = pressure force / rho + g (overwrites acc); the explicit CFL limit
+    ``dt <= cfl h / (c + |v|max)``."""
+
+    name = "pressure_gravity"
+
+    def __init__(self, sph: SPHParams, pressure: PressureParams, time: TimeStepParams):
+        self.sph, self.pr, self.time = sph, pressure, time
+
+    def apply(self, state, step: StepData):
+        pm.pressure_gravity_acceleration(state.rho, state.p, step.nbr_start, step.nbr, step.grad_w, self.pr.scale,
+                                         self.sph.gravity, state.acc)
+
+    def limits(self, state, step):
+        return (("cfl", self.time.cfl * self.sph.h / (self.pr.sound_speed + step.vmax)),)
+
+
+class Gravity(Stage):
+    """acc = g (overwrites acc): the implicit pressure adds its force after the kick.  Limits: a
+    particle moves at most cfl spacings per step, and sound crosses at most ``courant`` h."""
+
+    name = "gravity"
+
+    def __init__(self, sph: SPHParams, pressure: PressureParams, time: TimeStepParams):
+        self.sph, self.pr, self.time = sph, pressure, time
+
+    def apply(self, state, step: StepData):
+        pie.gravity_acceleration(self.sph.gravity, state.acc)
+
+    def limits(self, state, step):
+        vmax = step.vmax
+        return (("cfl", self.time.cfl * self.sph.spacing / vmax if vmax > 0 else math.inf),
+                ("acoustic", self.pr.courant * self.sph.h / self.pr.sound_speed))
+
+
+class ImplicitPressureSolve(Stage):
+    """Backward-Euler pressure on step.v_star (in place; through the contact mobility when the
+    implicit contacts ran), p warm-started from the last step; its acceleration is added to acc."""
+
+    name = "implicit_pressure"
+    fields = (FieldSpec("p", 0, "real", "Pa", "pressure (the last step's is the solve's warm start)", True),)
+
+    def __init__(self, sph: SPHParams, pressure: PressureParams):
+        self.sph, self.pr = sph, pressure
+
+    def allocate(self, n, real):
+        pr = self.pr
+        self.solver = pie.ImplicitPressure(n, real, pr.tolerance, pr.min_iterations, pr.max_iterations)
+        self._identity = self.solver.minv  # the mobility without implicit contacts
+
+    def apply(self, state, step: StepData):
+        self.solver.minv = step.contacts.minv if step.contacts is not None else self._identity
+        pr = self.pr
+        it = self.solver.solve(state.rho, state.m, step.v_star, state.phase, step.nbr_start, step.nbr, step.grad_w,
+                               self.sph.rho0, pr.stiffness, pr.scale, pr.clamp_negative, step.dt, state.p)
+        add_into(state.acc, self.solver.a_p)  # the full acceleration (object rows: the force on the body)
+        s = step.stats
+        s.pressure_iterations += it
+        s.pressure_iterations_max = max(s.pressure_iterations_max, it)
+        s.pressure_unconverged += 0 if self.solver.last_converged else 1

@@ -1,0 +1,147 @@
+"""Herschel-Bulkley viscosity stages: explicit, or backward Euler by conjugate gradients.
+
+Explicit (``snow.viscosity.integration = "explicit"``): ``ExplicitViscosity``
+evaluates the stress of the start-of-step velocity and adds its divergence to
+``acc``; the step is bound by ``dt <= viscous_factor h^2 min(rho / eta)``.
+Implicit: ``ViscosityFromVelocity`` evaluates eta of the start-of-step velocity
+(skipped when the last solve left the eta of that velocity, ``State.eta_of_v``),
+and ``ImplicitViscositySolve`` solves for the end-of-step velocity with the
+contacts' linearisation in its mass term (``physics.viscosity_herschel_bulkley``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..physics import integrator_symplectic_euler as integ
+from ..physics import viscosity_herschel_bulkley as hb
+from ..state import FieldSpec
+from .base import Stage, StepData
+from .sph import SPHParams
+
+
+@dataclass(frozen=True)
+class ViscosityParams:
+    """Yield law and its solver (static).
+
+    law: yield-model kernel (``hb.YIELD_MODELS``); mu: consistency [Pa s^n]; flow_index: n;
+    yield_stress: tau_0 [Pa]; regularisation: Papanastasiou m [s]; eta_max: cap [Pa s];
+    enabled: mu > 0 or tau_0 > 0; implicit: backward Euler; tolerance, max_iterations: of the
+    CG solve; warm_start: start it from the last step's viscous change; eta_updates: most eta
+    updates per solve (``schema``: -1 is resolved by the scene loader); viscous_factor:
+    explicit step bound, of h^2 rho / eta.
+    """
+
+    law: object
+    mu: float
+    flow_index: float
+    yield_stress: float
+    regularisation: float
+    eta_max: float
+    enabled: bool
+    implicit: bool
+    tolerance: float
+    max_iterations: int
+    warm_start: bool
+    eta_updates: int
+    viscous_factor: float
+
+    @classmethod
+    def from_config(cls, c: dict) -> ViscosityParams:
+        v = c["snow"]["viscosity"]
+        return cls(law=hb.YIELD_MODELS[v["model"]], mu=v["consistency"], flow_index=v["flow_index"],
+                   yield_stress=v["yield_stress"], regularisation=v["regularisation"], eta_max=v["max_viscosity"],
+                   enabled=v["consistency"] > 0 or v["yield_stress"] > 0, implicit=v["integration"] == "implicit",
+                   tolerance=v["tolerance"], max_iterations=v["max_iterations"], warm_start=v["warm_start"],
+                   eta_updates=v["eta_updates"], viscous_factor=c["simulation"]["viscous_factor"])
+
+
+class YieldLaw:
+    """eta of a velocity gradient by the scene's yield model; 0 on object particles (bodies carry no
+    viscous stress).  ``evaluate`` is what the implicit solve calls for its eta updates."""
+
+    def __init__(self, params: ViscosityParams, has_bodies: bool):
+        self.p = params
+        self._objects = has_bodies
+
+    def evaluate(self, gradv, phase, eta):
+        p = self.p
+        p.law(gradv, p.mu, p.flow_index, p.yield_stress, p.regularisation, p.eta_max, eta)
+        if self._objects:
+            integ.zero_on_objects(eta, phase)
+
+
+class ExplicitViscosity(Stage):
+    """acc += div(tau) / rho with tau = eta(gamma) D of the start-of-step velocity."""
+
+    name = "viscosity"
+
+    def __init__(self, sph: SPHParams, params: ViscosityParams, has_bodies: bool):
+        self.sph, self.p, self.law = sph, params, YieldLaw(params, has_bodies)
+
+    def allocate(self, n, real):
+        self._gradv = np.zeros((n, 9), dtype=real)
+        self._tau = np.zeros((n, 6), dtype=real)
+        self._a_visc = np.zeros((n, 3), dtype=real)
+
+    def apply(self, state, step: StepData):
+        hb.velocity_gradient(state.v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
+        self.law.evaluate(self._gradv, state.phase, state.eta)
+        hb.viscous_stress(self._gradv, state.eta, self._tau)
+        hb.stress_divergence_acceleration(state.rho, self._tau, step.nbr_start, step.nbr, step.grad_v, self._a_visc)
+        integ.add_into(state.acc, self._a_visc)
+
+    def limits(self, state, step):
+        return (("viscosity", self.p.viscous_factor * self.sph.h * self.sph.h * integ.min_ratio(state.rho, state.eta)),)
+
+
+class ViscosityFromVelocity(Stage):
+    """eta of the start-of-step velocity for the implicit solve, unless the last solve left it
+    (``State.eta_of_v``)."""
+
+    name = "eta"
+
+    def __init__(self, law: YieldLaw):
+        self.law = law
+
+    def allocate(self, n, real):
+        self._gradv = np.zeros((n, 9), dtype=real)
+
+    def apply(self, state, step: StepData):
+        if state.eta_of_v:
+            return
+        hb.velocity_gradient(state.v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
+        self.law.evaluate(self._gradv, state.phase, state.eta)
+
+
+class ImplicitViscositySolve(Stage):
+    """v = the backward-Euler solution from step.v_star (with the contacts' matrices when they are
+    implicit); with eta updates, eta is left consistent with v and carried to the next step."""
+
+    name = "implicit_viscosity"
+
+    def __init__(self, params: ViscosityParams, law: YieldLaw):
+        self.p, self.law = params, law
+        carried = params.eta_updates > 0
+        self.fields = ((FieldSpec("eta", 0, "real", "Pa s", "effective viscosity (carried: that of v)", True),)
+                       if carried else ())
+        if params.warm_start:
+            self.fields += (FieldSpec("a_visc", 3, "real", "m/s^2", "viscous acceleration of the last implicit "
+                                      "solve (its warm start)", True),)
+
+    def allocate(self, n, real):
+        self.solver = hb.ImplicitViscosity(n, real, self.p.tolerance, self.p.max_iterations)
+
+    def apply(self, state, step: StepData):
+        p, solver = self.p, self.solver
+        it = solver.solve(state.m, state.rho, state.eta, step.nbr_start, step.nbr, step.grad_v, step.dt, step.v_star,
+                          state.v, state.phase, state.a_visc if p.warm_start else None,
+                          step.contacts.amat if step.contacts is not None else None, self.law, p.eta_updates)
+        state.eta_of_v = solver.last_eta_updates > 0
+        s = step.stats
+        s.eta_updates += solver.last_eta_updates
+        s.cg_iterations += it
+        s.cg_iterations_max = max(s.cg_iterations_max, it)
+        s.cg_unconverged += 0 if solver.last_converged else 1
