@@ -18,8 +18,9 @@ DOC = Path(__file__).parents[1] / "docs" / "architecture.md"
 def example():
     code = re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)
     assert len(code) == 1, "docs/architecture.md should hold one python example"
-    ns = {}
-    exec(compile(code[0], str(DOC), "exec"), ns)  # noqa: S102 - the project's own documentation
+    ns = {"__name__": "architecture_example"}
+    # the page's own code; Numba cannot cache a function defined by exec, so cache=True is dropped here
+    exec(compile(code[0].replace("cache=True", "cache=False"), str(DOC), "exec"), ns)  # noqa: S102
     return ns
 
 

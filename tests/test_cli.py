@@ -118,6 +118,8 @@ def test_disk_full_stops_cleanly_and_keeps_complete_frames(make_scene, tmp_path,
     calls = {"n": 0}
 
     def savez_until_full(path, **arrays):
+        if "frame_" not in str(path):  # the checkpoint, written to memory first
+            return real_savez(path, **arrays)
         calls["n"] += 1
         if calls["n"] > 2:  # frames 0 and 1 fit; frame 2 fills the disk half-way through
             with open(path, "wb") as f:

@@ -224,6 +224,7 @@ def implicit_column():
                                              "dt_max": 0.01})
 
 
+@pytest.mark.slow  # settles a column for 1.5 s
 def test_implicit_column_is_hydrostatic_at_four_times_the_explicit_step(implicit_column):
     """The settling column of test_settling with the implicit pressure and contacts: the step is the
     acoustic limit 1.5 h / c = 1.5 ms (the explicit CFL limit is 0.4 h / c = 0.4 ms), and the column still

@@ -3,10 +3,10 @@
 A refactor that is meant to change no arithmetic (moving code, new module
 boundaries, launchers replaced) must leave every frame bit-identical at the
 same thread count.  The stored values are SHA-256 hashes of every array of
-every frame file and of ``metrics.csv``, keyed by the Numba thread count and
-the host CPU (``llvmlite``'s name for it): the neighbour-pair kernels use
-fast-math reassociation and parallel reductions, so the last bits depend on
-both.  On a machine or thread count with no stored hashes the frames are
+every frame file and of ``metrics.csv``, keyed by the host CPU (``llvmlite``'s
+name for it), the Numba thread count and threading layer: the neighbour-pair
+kernels use fast-math reassociation and parallel reductions, so the last bits
+depend on all three.  On a machine or thread count with no stored hashes the frames are
 compared with coarse checksums instead (sum of |a| per array, relative 1e-3:
 a few frames of float32 arithmetic done in another order move them by about
 1e-6), which still catches a changed force or step.
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -26,7 +27,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-DATA = Path(__file__).parent / "data" / "regression.json"
+import snowsim  # noqa: F401 - first: it chooses Numba's threading layer before any parallel kernel runs
+
+DATA = Path(os.environ.get("SNOWSIM_REGRESSION_DATA", Path(__file__).parent / "data" / "regression.json"))
 
 EXPLICIT = {"simulation": {"pressure_solver": "explicit", "contact_solver": "explicit"}}
 
@@ -48,16 +51,17 @@ THREADS = 2
 
 
 def machine_key(threads: int) -> str:
+    """Host CPU, thread count and Numba threading layer (its scheduler splits the parallel sums)."""
     import llvmlite.binding as llvm
+    import numba
 
-    return f"{llvm.get_host_cpu_name()}-{threads}threads"
+    return f"{llvm.get_host_cpu_name()}-{threads}threads-{numba.threading_layer()}"
 
 
 def run_case(case: str, out: Path) -> dict:
     """Run ``CASES[case]`` into ``out``; per file and array: its hash and sum |a|."""
     from helpers import deep_merge
 
-    import snowsim
 
     name, over, frames = CASES[case]
     fps = snowsim.load_scene(name, over).config["simulation"]["fps"]
@@ -94,7 +98,7 @@ def test_builtin_scene_frames_unchanged(name, tmp_path):
         got = run_case(name, tmp_path)
     finally:
         numba.set_num_threads(old)
-    exact = stored["hashes"].get(machine_key(threads), {}).get(name)
+    exact = stored["hashes"].get(machine_key(threads), {}).get(name)  # the key after the run: layer known
     coarse = stored["coarse"][name]
     assert sorted(got) == sorted(coarse), "the frames hold other files or arrays than stored"
     if exact is not None:
@@ -112,13 +116,11 @@ def update():
     stored = json.loads(DATA.read_text()) if DATA.exists() else {"hashes": {}, "coarse": {}}
     threads = _threads()
     numba.set_num_threads(threads)
-    key = machine_key(threads)
-    stored["hashes"].setdefault(key, {})
     only = [a for a in sys.argv[1:] if a in CASES]
     for name in only or sorted(CASES):
         with tempfile.TemporaryDirectory() as tmp:
             got = run_case(name, Path(tmp))
-        stored["hashes"][key][name] = {k: v[0] for k, v in got.items()}
+        stored["hashes"].setdefault(machine_key(threads), {})[name] = {k: v[0] for k, v in got.items()}
         stored["coarse"][name] = {k: v[1] for k, v in got.items()}
         print(f"{name}: {len(got)} arrays", file=sys.stderr)
     DATA.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")

@@ -37,6 +37,7 @@ def column():
     return settled_column()
 
 
+@pytest.mark.slow  # settles a column for 1.5 s
 def test_column_comes_to_rest(column):
     st = column.state
     speed = np.linalg.norm(st.v, axis=1)
@@ -46,6 +47,7 @@ def test_column_comes_to_rest(column):
     assert column.stats.wall_corrections == 0
 
 
+@pytest.mark.slow  # settles a column for 1.5 s
 def test_density_near_rest_density(column):
     st, sph = column.state, column.model.sph
     top = np.percentile(st.x[:, 2], 99.5)
@@ -57,11 +59,13 @@ def test_density_near_rest_density(column):
     np.testing.assert_allclose(st.rho[sel], sph.rho0, rtol=0.03)
 
 
+@pytest.mark.slow  # settles a column for 1.5 s
 def test_pressure_is_hydrostatic(column):
     """Slope of p against height in the interior = -rho_0 g within 20 % (see module doc)."""
     assert column.mean_slope == pytest.approx(-column.model.sph.rho0 * G, rel=0.20)
 
 
+@pytest.mark.slow  # settles a column for 1.5 s
 def test_pressure_balances_gravity_on_the_packing(column):
     """The discrete balance: slope * M = -rho_0 g within 10 %, M measured on the settled packing."""
     assert 0.85 < column.mean_moment < 1.0  # a packing of SPH particles, not a broken one
@@ -86,6 +90,7 @@ def test_gradient_moment_on_lattice():
     assert abs(moment(4.0) - 1) < abs(moment(2.0) - 1)
 
 
+@pytest.mark.slow  # settles a column for 1.5 s
 def test_mueller_printed_form_doubles_the_pressure(make_scene):
     """Müller's (p_i + p_j)/2 form estimates grad p / 2 in the bulk (docs/physics.md), so the
     column stands at twice the hydrostatic pressure: slope -2 rho_0 g / M, within 8 % (measured

@@ -11,6 +11,10 @@ Python API::
 
 __version__ = "0.1.0"
 
+from . import threads as _threads  # noqa: E402
+
+_threads.configure_at_import()  # Numba's threading layer chosen before any parallel kernel runs
+
 from .scene import Scene, SceneError, builtin_scenes, load_scene, parse_scene  # noqa: E402
 from .simulation import Simulation, SimulationError  # noqa: E402
 

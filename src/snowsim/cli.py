@@ -2,7 +2,8 @@
 
 Exit codes: 0 success; 2 bad input (scene, arguments, output folder);
 3 the simulation became unstable (frames so far and summary.json are kept);
-130 interrupted (Ctrl-C; frames so far and summary.json are kept).
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM): in both frames so far and
+summary.json (status "interrupted") are kept.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import math
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_OUTPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 2, 3, 4, 130, 143
 
 
 def _error(msg: str, code: int) -> int:
@@ -46,7 +47,15 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=_positive("--duration"), help="override simulation.duration [s]")
     r.add_argument("--fps", type=_positive("--fps"), help="override simulation.fps [frames per simulated s]")
     r.add_argument("--overwrite", action="store_true", help="replace the frames of an earlier run in --out")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its checkpoint (with a longer --duration: extend it)")
+    r.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                   help="write --out/checkpoint.npz every N frames and at every stop (default 10; 0: none)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
+    r.add_argument("--threads", type=int, help="Numba threads (default: all cores; env SNOWSIM_THREADS)")
+    r.add_argument("--threading-layer", choices=("workqueue", "omp", "tbb"),
+                   help="Numba's threading layer (default: omp where it loads, else workqueue; "
+                        "env SNOWSIM_THREADING_LAYER)")
 
     rd = sub.add_parser("render",
                         help="PNG frames, an MP4, a temperature plot and an adhesion-metrics plot of a run folder")
@@ -101,24 +110,39 @@ def _cmd_schema(args) -> int:
 
 
 def _cmd_run(args) -> int:
+    from .checkpoint import CheckpointError
     from .output import OutputError, OutputWriteError
     from .scene import load_scene
     from .simulation import Simulation, SimulationError
+    from .threads import ThreadingError, configure
 
+    try:
+        configure(args.threading_layer, args.threads)
+    except ThreadingError as e:
+        return _error(str(e), EXIT_INPUT)
     over = {"simulation": {k: getattr(args, k) for k in ("duration", "fps") if getattr(args, k) is not None}}
     scene = load_scene(args.scene, over)
     if not args.quiet:
         print(f"snowsim: {scene.name}: {scene.particle_count()} particles -> {args.out}", file=sys.stderr)
+    if args.checkpoint_every < 0:
+        return _error(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}", EXIT_INPUT)
     sim = Simulation(scene)
     try:
-        summary = sim.run(out=args.out, progress=not args.quiet, overwrite=args.overwrite)
+        summary = sim.run(out=args.out, progress=not args.quiet, overwrite=args.overwrite,
+                          checkpoint_every=args.checkpoint_every, resume=args.resume)
+    except CheckpointError as e:
+        return _error(str(e), EXIT_INPUT)
     except OutputWriteError as e:
         return _error(f"{e}\n  in {args.out}; free space or choose another --out and run again", EXIT_OUTPUT)
     except OutputError as e:
         return _error(str(e), EXIT_INPUT)
     except SimulationError as e:
         return _error(f"{e}\n  frames written so far and summary.json are in {args.out}", EXIT_UNSTABLE)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        from .runner import Terminated
+
+        if isinstance(e, Terminated):
+            return _error(f"{e}; frames written so far and summary.json are in {args.out}", EXIT_TERMINATED)
         return _error(f"interrupted; frames written so far and summary.json are in {args.out}", EXIT_INTERRUPTED)
     for key, label, hint in (
             ("viscosity_solver", "implicit viscosity",

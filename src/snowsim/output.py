@@ -7,6 +7,7 @@ that stops (blow-up, Ctrl-C, crash) leaves only complete files behind.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import shutil
@@ -52,21 +53,41 @@ def _atomic_write_bytes(path: Path, data: bytes):
 class RunWriter:
     """Writes ``DIR/scene.resolved.toml``, ``DIR/frames/frame_NNNNN.npz``, ``DIR/summary.json``."""
 
-    def __init__(self, out: str | os.PathLike, sim, overwrite: bool = False):
+    RUN_FILES = ("frames", "render", "metrics.csv", "summary.json", "checkpoint.npz")
+    """What a run (and ``snowsim render``) writes into its folder: removed whole by ``overwrite``."""
+
+    def __init__(self, out: str | os.PathLike, sim, overwrite: bool = False, resume: bool = False):
+        if not str(out).strip():
+            raise OutputError("the output folder is empty (--out \"\"): name a folder to write the run to")
         self.dir = Path(out)
         self.frames = self.dir / "frames"
         if self.dir.exists() and not self.dir.is_dir():
             raise OutputError(f"{self.dir}: exists and is not a folder")
-        if self.frames.exists() and any(self.frames.iterdir()):
+        if resume:
+            if overwrite:
+                raise OutputError("--resume and --overwrite exclude each other")
+        elif self.frames.exists() and (not self.frames.is_dir() or any(self.frames.iterdir())):
             if not overwrite:
-                raise OutputError(f"{self.dir}: already holds frames of a run; choose another --out "
-                                  f"or pass --overwrite to replace them")
-            shutil.rmtree(self.frames)
+                raise OutputError(f"{self.dir}: already holds frames of a run; choose another --out, "
+                                  f"pass --overwrite to replace them or --resume to continue it")
+            self._remove_run()
         try:
             self.frames.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise OutputError(f"{self.dir}: cannot create the output folder ({e.strerror})") from None
         _atomic_write_bytes(self.dir / "scene.resolved.toml", sim.scene.to_toml().encode())
+
+    def _remove_run(self):
+        """Remove an earlier run's files (frames, renders, metrics, summary) so none mixes with the new run."""
+        for name in self.RUN_FILES:
+            p = self.dir / name
+            try:
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p)
+                elif p.exists() or p.is_symlink():
+                    p.unlink()
+            except OSError as e:
+                raise OutputError(f"{p}: cannot be removed for --overwrite ({e.strerror or e})") from None
 
     def write_frame(self, k: int, state):
         """One frame, particles in fixed id order (row k is particle k in every frame)."""
@@ -100,6 +121,15 @@ class RunWriter:
                 w.writerow([_csv(row[c]) for c in columns])
         except OSError as e:
             raise _write_failed(path, e) from None
+
+    def rewrite_metrics(self, columns: list[str], rows: list[dict]):
+        """``DIR/metrics.csv`` with exactly these rows (a resumed run: the rows up to its checkpoint)."""
+        lines = io.StringIO()
+        w = csv.writer(lines)
+        w.writerow(columns)
+        for row in rows:
+            w.writerow([_csv(row[c]) for c in columns])
+        _atomic_write_bytes(self.dir / "metrics.csv", lines.getvalue().encode())
 
     def write_summary(self, summary: dict):
         summary = dict(summary, snowsim_version=__version__)

@@ -26,12 +26,20 @@ class Progress:
         self._last_decile = -1
         self._drawn = False
 
-    def update(self, k: int, sim_time: float, steps_per_s: float, elapsed: float):
-        """Frame k of total done at simulated time sim_time; steps_per_s in ``rate_unit``."""
+    def note(self, text: str):
+        """A line of its own (e.g. what the run is doing before its first frame)."""
+        if self.enabled:
+            self.stream.write(f"snowsim: {text}\n")
+            self.stream.flush()
+
+    def update(self, k: int, sim_time: float, steps_per_s: float, elapsed: float, eta: float | None = None):
+        """Frame k of total done at simulated time sim_time; steps_per_s in ``rate_unit``; eta: the
+        seconds left (default: from the mean time per frame so far)."""
         if not self.enabled:
             return
         frac = k / self.total
-        eta = elapsed / frac - elapsed if frac > 0 else 0.0
+        if eta is None:
+            eta = elapsed / frac - elapsed if frac > 0 else 0.0
         width = 24
         bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
         line = (f"[{bar}] frame {k}/{self.total}  t = {sim_time:.4f} s  "

@@ -73,14 +73,16 @@ class Simulation:
                 return s
         raise KeyError(f"no stage {name!r} in this simulation: {[s.name for s in self.stages]}")
 
-    def evaluate(self, t_limit: float = math.inf) -> StepData:
+    def evaluate(self, t_limit: float = math.inf, time_step: bool = True) -> StepData:
         """Run the stages of a step up to and including the time step, without advancing: the particles
         sorted, the neighbour list, every start-of-step force (``state.acc``, ``rho``, ``p``, ``eta``,
         rates) and the dt a step would take.  Returns the step's ``StepData`` (valid until the next
-        call); for analysis and tests.  A following ``step`` starts from the same state."""
+        call); for analysis and tests.  A following ``step`` starts from the same state.  With
+        ``time_step=False`` the stages stop before the time step (which raises SimulationError
+        when the state is unstable)."""
         state, data = self.state, self._data
         data.begin(t_limit)
-        for stage in self.stages[:self._time_step + 1]:
+        for stage in self.stages[:self._time_step + int(time_step)]:
             stage.apply(state, data)
         return data
 
@@ -95,11 +97,14 @@ class Simulation:
         return k
 
     def run(self, out: str | None = None, progress: bool = True, duration: float | None = None,
-            fps: float | None = None, overwrite: bool = False) -> dict:
-        """Run to the scene's duration writing frames to ``out`` (if given): ``runner.run``."""
+            fps: float | None = None, overwrite: bool = False, checkpoint_every: int = 10,
+            resume: bool = False) -> dict:
+        """Run to the scene's duration writing frames (and checkpoints) to ``out`` (if given), or
+        continue the run there (``resume``): ``runner.run``."""
         from .runner import run
 
-        return run(self, out=out, progress=progress, duration=duration, fps=fps, overwrite=overwrite)
+        return run(self, out=out, progress=progress, duration=duration, fps=fps, overwrite=overwrite,
+                   checkpoint_every=checkpoint_every, resume=resume)
 
     def summary(self, wall_time: float, status: str = "completed", reason: str = "", frames: int = 0,
                 steps: int | None = None) -> dict:
