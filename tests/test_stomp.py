@@ -12,8 +12,6 @@ from snowsim import load_scene
 from snowsim.cli import main
 from snowsim.render import read_metrics
 
-pytestmark = pytest.mark.slow  # one whole 2 s run of the scene (about 75 s)
-
 LIFT_END = 0.85  # the scene's lift phase ends here (bodies.script[4].start)
 
 
