@@ -47,11 +47,17 @@ def scene_fingerprint(scene) -> str:
 
 @dataclasses.dataclass
 class Snapshot:
-    """An in-memory copy of a run at a frame boundary (cheap; written to disk as a checkpoint)."""
+    """An in-memory copy of a run at a frame boundary (written to disk as a checkpoint).
+
+    The metrics are kept by reference and row count: their rows are only ever appended, and
+    their initial surface is set once, so ``write`` takes the first ``metrics_rows`` of them
+    then instead of copying the growing list at every frame."""
 
     frame: int
     arrays: dict
     meta: dict
+    metrics: object
+    metrics_rows: int
 
 
 def snapshot(sim, frame: int, metrics) -> Snapshot:
@@ -74,16 +80,17 @@ def snapshot(sim, frame: int, metrics) -> Snapshot:
         "time": float(st.time), "steps": int(st.steps), "eta_of_v": bool(st.eta_of_v),
         "fields": list(st.specs), "bodies_entered": [None if e is None else int(e) for e in b._entered],
         "bodies_entry": entries, "stats": stats, "last_limiter": sim.last_limiter,
-        "metrics_rows": copy.deepcopy(metrics.rows),
-        "metrics_H0": None if metrics.H0 is None else np.asarray(metrics.H0).tolist(),
     }
-    return Snapshot(frame, arrays, meta)
+    return Snapshot(frame, arrays, meta, metrics, len(metrics.rows))
 
 
 def write(path: Path, snap: Snapshot) -> None:
     """Write ``snap`` to ``path`` atomically (temporary file, then rename); OSError on failure."""
+    m = snap.metrics
+    meta = dict(snap.meta, metrics_rows=m.rows[:snap.metrics_rows],
+                metrics_H0=None if m.H0 is None else np.asarray(m.H0).tolist())
     buf = io.BytesIO()
-    np.savez(buf, meta=np.asarray(json.dumps(snap.meta)), **snap.arrays)
+    np.savez(buf, meta=np.asarray(json.dumps(meta)), **snap.arrays)
     tmp = path.with_name(path.name + ".tmp")
     try:
         with open(tmp, "wb") as f:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, checkpoint
 from .physics import PHASE_NAMES, SNOW
 
 FRAME_FIELDS = {"x": "x", "v": "v", "rho": "rho", "p": "p", "material": "phase", "body": "body", "T": "T"}
@@ -53,7 +53,7 @@ def _atomic_write_bytes(path: Path, data: bytes):
 class RunWriter:
     """Writes ``DIR/scene.resolved.toml``, ``DIR/frames/frame_NNNNN.npz``, ``DIR/summary.json``."""
 
-    RUN_FILES = ("frames", "render", "metrics.csv", "summary.json", "checkpoint.npz")
+    RUN_FILES = ("frames", "render", "metrics.csv", "summary.json", checkpoint.NAME)
     """What a run (and ``snowsim render``) writes into its folder: removed whole by ``overwrite``."""
 
     def __init__(self, out: str | os.PathLike, sim, overwrite: bool = False, resume: bool = False):

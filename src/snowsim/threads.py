@@ -32,8 +32,6 @@ DEFAULT_PRIORITY = ["omp", "workqueue", "tbb"]
 """Numba's ``THREADING_LAYER_PRIORITY`` when the user chose no layer: the first that loads is used
 (workqueue always loads, so TBB is never reached)."""
 
-DEFAULT_LAYER = "workqueue"
-"""The layer used when the user's choice is not valid (always available)."""
 
 ENV_LAYER = "SNOWSIM_THREADING_LAYER"
 ENV_THREADS = "SNOWSIM_THREADS"
@@ -55,9 +53,7 @@ def configure(layer: str | None = None, threads: int | None = None) -> None:
 
     chosen = layer or os.environ.get(ENV_LAYER)
     if chosen is None and not os.environ.get("NUMBA_THREADING_LAYER"):  # else the user's Numba setting stands
-        if _running_layer() is None:
-            numba.config.THREADING_LAYER = "default"
-            numba.config.THREADING_LAYER_PRIORITY = list(DEFAULT_PRIORITY)
+        _use_default_priority()
     if chosen is not None:
         if chosen not in LAYERS:
             source = "--threading-layer" if layer else ENV_LAYER
@@ -85,14 +81,20 @@ def configure_at_import() -> None:
     a warning here (the command line reports it as an error), and the default layer is used."""
     import warnings
 
-    import numba
-
     try:
         configure()
     except ThreadingError as e:
-        warnings.warn(f"snowsim: {e}; using the {DEFAULT_LAYER!r} threading layer", stacklevel=3)
-        if _running_layer() is None:
-            numba.config.THREADING_LAYER = DEFAULT_LAYER
+        warnings.warn(f"snowsim: {e}; using snowsim's default threading layer and all threads", stacklevel=3)
+        _use_default_priority()
+
+
+def _use_default_priority() -> None:
+    """Numba's layer: the first of ``DEFAULT_PRIORITY`` that loads (unless its pool already runs)."""
+    import numba
+
+    if _running_layer() is None:
+        numba.config.THREADING_LAYER = "default"
+        numba.config.THREADING_LAYER_PRIORITY = list(DEFAULT_PRIORITY)
 
 
 def _running_layer() -> str | None:

@@ -62,10 +62,9 @@ class ImplicitContactBuffers:
     the object particles' contact damping (damp [N s/m], (n, 6))."""
 
     def allocate(self, n, real):
-        if not hasattr(self, "acc_c"):
-            self.acc_c = np.zeros((n, 3), dtype=real)
-            self.v0 = np.zeros((n, 3), dtype=real)
-            self.damp = np.zeros((n, 6), dtype=real)
+        self.acc_c = np.zeros((n, 3), dtype=real)
+        self.v0 = np.zeros((n, 3), dtype=real)
+        self.damp = np.zeros((n, 6), dtype=real)
 
 
 class ContactStart(Stage):
@@ -84,8 +83,11 @@ class ContactStart(Stage):
         self.b.v0[:] = state.v
 
 
-def _state_acc(state):
-    return state.acc
+def _acc_target(buffers):
+    """Where contact accelerations go: the state's acc (explicit contacts) or the implicit buffer."""
+    if buffers is None:
+        return lambda state: state.acc
+    return lambda state: buffers.acc_c
 
 
 class WallContacts(Stage):
@@ -97,7 +99,7 @@ class WallContacts(Stage):
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers | None = None):
         self.sph, self.c, self.b = sph, contact, buffers
-        self._target = _state_acc if buffers is None else (lambda state: buffers.acc_c)
+        self._target = _acc_target(buffers)
 
     def apply(self, state, step: StepData):
         sph, c = self.sph, self.c
@@ -119,7 +121,7 @@ class PairContacts(Stage):
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers | None = None):
         self.sph, self.c = sph, contact
-        self._target = _state_acc if buffers is None else (lambda state: buffers.acc_c)
+        self._target = _acc_target(buffers)
 
     def allocate(self, n, real):
         self._force_obj = np.zeros((n, 3), dtype=real)
