@@ -126,7 +126,9 @@ def test_shipped_shoe():
 
 @pytest.mark.parametrize("make, message", [
     (lambda d: None, "not found"),
-    (lambda d: (d / "m.stl").write_bytes(b"\x00garbage" * 5), "cannot read"),
+    (lambda d: (d / "m.stl").write_bytes(b"\x00garbage" * 5), "too short for a binary STL"),
+    (lambda d: (d / "m.stl").write_bytes(bytes(80) + (3).to_bytes(4, "little") + bytes(100)), "declares 3 triangles"),
+    (lambda d: (d / "m.stl").write_bytes(b"solid x\nfacet \xff\xfe garbage\n" * 3), "not ASCII STL text"),
     (lambda d: (d / "m.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\n"),
      "not watertight"),
     (lambda d: (d / "m.obj").write_text("# nothing\n"), "no triangles"),

@@ -101,6 +101,34 @@ def test_failed_write_then_resume(reference, tmp_path, monkeypatch):
     assert digest(out) == reference
 
 
+def test_interrupted_checkpoint_write_then_resume(reference, tmp_path, monkeypatch):
+    """Ctrl-C while the checkpoint of frame 4 is being written (inside its write, before the rename):
+    the temporary file is removed, the checkpoint on disk stays a complete one (frame 3's, then the
+    stop's own save of frame 4), and a resume completes the run identically."""
+    from snowsim import checkpoint
+
+    out = tmp_path / "run"
+    real, calls = checkpoint.os.fsync, []
+
+    def interrupted(fd):
+        calls.append(fd)
+        if len(calls) == 5:  # frames 0, 1, 2, 3 written; the write of frame 4's checkpoint is cut short
+            raise KeyboardInterrupt
+        return real(fd)
+
+    monkeypatch.setattr(checkpoint.os, "fsync", interrupted)
+    scene = snowsim.load_scene("stomp", {"simulation": {"duration": FRAMES / FPS}})
+    with pytest.raises(KeyboardInterrupt):
+        snowsim.Simulation(scene).run(out=out, progress=False, checkpoint_every=1)
+    monkeypatch.setattr(checkpoint.os, "fsync", real)
+    assert not (out / "checkpoint.npz.tmp").exists()
+    meta, _ = checkpoint.read(out / checkpoint.NAME)
+    assert meta["frame"] == 4  # the stop saved the frame boundary it had reached
+    assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
+    snowsim.Simulation(scene).run(out=out, progress=False, resume=True)
+    assert digest(out) == reference
+
+
 def test_corrupt_or_foreign_checkpoint_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "snow-block", "--out", str(out), "--quiet", "--duration", str(2 / 30)]) == 0

@@ -117,7 +117,7 @@ def test_box_dropped_on_snow_comes_to_rest(make_scene):
 def test_scripted_phases(make_scene):
     """A dynamic body follows its script from the first phase's start; a scripted one from t = 0."""
     sc = make_scene({"domain": {"max": [0.2, 0.2, 0.6]}, "regions": FAR_SNOW, "bodies": [
-        body(position=[0.12, 0.12, 0.4], script=[{"start": 0.1, "velocity": [0.0, 0.0, 0.5]}]),
+        body(name="a", position=[0.12, 0.12, 0.4], script=[{"start": 0.1, "velocity": [0.0, 0.0, 0.5]}]),
         body(position=[0.12, 0.12, 0.2], motion="scripted", script=[
             {"start": 0.0, "velocity": [0.1, 0.0, 0.0]}, {"start": 0.1, "angular_velocity": [0.0, 0.0, 1.0]}])]})
     sim = snowsim.Simulation(sc)

@@ -85,7 +85,9 @@ def snapshot(sim, frame: int, metrics) -> Snapshot:
 
 
 def write(path: Path, snap: Snapshot) -> None:
-    """Write ``snap`` to ``path`` atomically (temporary file, then rename); OSError on failure."""
+    """Write ``snap`` to ``path`` atomically (temporary file, flushed to disk, then renamed over the
+    old one); OSError on failure.  Whatever stops it part way (a full disk, Ctrl-C, SIGTERM) leaves
+    the previous checkpoint as it was and removes the temporary file."""
     m = snap.metrics
     meta = dict(snap.meta, metrics_rows=m.rows[:snap.metrics_rows],
                 metrics_H0=None if m.H0 is None else np.asarray(m.H0).tolist())
@@ -95,8 +97,10 @@ def write(path: Path, snap: Snapshot) -> None:
     try:
         with open(tmp, "wb") as f:
             f.write(buf.getbuffer())
+            f.flush()
+            os.fsync(f.fileno())  # the data on disk before the rename: a crash leaves the old or the new file
         os.replace(tmp, path)
-    except OSError:
+    except BaseException:
         tmp.unlink(missing_ok=True)
         raise
 

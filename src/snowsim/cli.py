@@ -1,9 +1,10 @@
-"""Command line: ``snowsim run | scenes | validate | schema``.
+"""Command line: ``snowsim run | render | scenes | validate | schema``.
 
 Exit codes: 0 success; 2 bad input (scene, arguments, output folder);
 3 the simulation became unstable (frames so far and summary.json are kept);
 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): in both frames so far and
-summary.json (status "interrupted") are kept.
+summary.json (status "interrupted") are kept; 141 the reader of the output went away
+(``snowsim schema | head``).
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import math
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_OUTPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 2, 3, 4, 130, 143
+EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_OUTPUT = 0, 2, 3, 4
+EXIT_INTERRUPTED, EXIT_PIPE, EXIT_TERMINATED = 130, 141, 143
 
 
 def _error(msg: str, code: int) -> int:
@@ -81,9 +83,18 @@ def main(argv: list[str] | None = None) -> int:
     from .scene import SceneError
 
     try:
-        return _COMMANDS[args.command](args)
+        code = _COMMANDS[args.command](args)
+        sys.stdout.flush()
+        return code
     except SceneError as e:
         return _error(str(e), EXIT_INPUT)
+    except BrokenPipeError:
+        # the reader of stdout went away (``snowsim schema | head``): stop quietly, as a C tool
+        # killed by SIGPIPE does; point stdout at /dev/null so the interpreter's final flush is quiet
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_PIPE
 
 
 def _cmd_scenes(args) -> int:
@@ -95,10 +106,11 @@ def _cmd_scenes(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from .scene import load_scene
+    from .scene import load_scene, memory_estimate
 
     sc = load_scene(args.scene)
-    print(f"{args.scene}: ok ({sc.particle_count()} particles)")
+    n = sc.particle_count()
+    print(f"{args.scene}: ok ({n} particles, about {memory_estimate(sc.config, n) / 1e9:.2g} GB of memory)")
     return EXIT_OK
 
 

@@ -41,14 +41,26 @@ PACKAGE_PREFIX = "snowsim:"
 MAX_LATTICE_POINTS = 50_000_000
 """Largest bounding-box lattice a mesh may be voxelised on."""
 
+MAX_WINDING_PAIRS = 5e10
+"""Most (lattice point, triangle) pairs a voxelisation may evaluate: about 10 minutes on the
+2-core development machine (8e7 pairs/s; the shoe's 1,600 triangles on 110,000 points: 2 s)."""
+
 
 class MeshError(ValueError):
     """A mesh file cannot be used as a body (missing, unreadable, open, empty)."""
 
 
 def data_path(name: str) -> Path:
-    """Path of a file shipped in ``snowsim/data``."""
-    return Path(str(resources.files("snowsim").joinpath("data", name)))
+    """Path of a file shipped in ``snowsim/data``.
+
+    name: a plain file name (no folder part); anything else, ``..`` included, is a
+    :class:`MeshError` listing the shipped files, so ``snowsim:`` cannot reach outside the folder.
+    """
+    folder = resources.files("snowsim").joinpath("data")
+    shipped = sorted(p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith("_"))
+    if not name or name != Path(name).name or name in (".", "..") or "\\" in name or name not in shipped:
+        raise MeshError(f"{PACKAGE_PREFIX}{name}: not a file shipped with snowsim; shipped files: {', '.join(shipped)}")
+    return Path(str(folder.joinpath(name)))
 
 
 def resolve_data_path(path: str, base: Path | None) -> Path:
@@ -88,6 +100,8 @@ def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def _load_cached(path: str, mtime_ns: int, size: int) -> tuple[np.ndarray, np.ndarray]:
     import trimesh
 
+    if path.lower().endswith(".stl"):
+        _check_stl(path)
     try:
         mesh = trimesh.load(path, force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds of errors on bad files
@@ -107,6 +121,35 @@ def _load_cached(path: str, mtime_ns: int, size: int) -> tuple[np.ndarray, np.nd
     if mesh.volume < 0:  # inward-facing normals: flip so the winding number is +1 inside
         f = f[:, ::-1].copy()
     return v, f
+
+
+def _check_stl(path: str):
+    """MeshError for an STL file that is neither a complete binary STL nor ASCII text.
+
+    A binary STL is an 80-byte header, a uint32 triangle count N and N records of 50 bytes
+    (file size 84 + 50 N); an ASCII STL starts with ``solid`` and is plain text.  Without this
+    check trimesh falls back to guessing a text encoding and fails with an unrelated message.
+    """
+    import os
+
+    size = os.path.getsize(path)
+    with open(path, "rb") as fh:
+        head = fh.read(84)
+        if head[:5].lower() == b"solid":
+            text = head + fh.read(1 << 20)
+            try:
+                text.decode("ascii")
+                return
+            except UnicodeDecodeError:
+                pass  # a binary STL may start with "solid" too: check its size below
+    if size >= 84:
+        count = int.from_bytes(head[80:84], "little")
+        if size == 84 + 50 * count:
+            return
+        raise MeshError(f"{path}: not a valid STL file: as binary STL its header declares {count} triangles "
+                        f"({84 + 50 * count} bytes) but the file has {size} bytes, and it is not ASCII STL text "
+                        "(truncated or corrupt?)")
+    raise MeshError(f"{path}: not a valid STL file ({size} bytes: too short for a binary STL, not ASCII STL text)")
 
 
 @nb.njit(parallel=True, cache=True)
@@ -155,12 +198,18 @@ def voxelise(vertices: np.ndarray, faces: np.ndarray, spacing: float, scale=(1.0
     lo, hi = v.min(0), v.max(0)
     centre = 0.5 * (lo + hi)
     size = hi - lo
-    n = np.floor(size / spacing + 1e-6).astype(np.int64)
-    if np.any(n <= 0):
+    nf = np.floor(size / spacing + 1e-6)  # in floating point: a huge scale must not overflow int64
+    if np.any(nf <= 0):
         return np.zeros((0, 3))
-    if int(np.prod(n + 2)) > MAX_LATTICE_POINTS:
+    if float(np.prod(nf + 2)) > MAX_LATTICE_POINTS:
         raise MeshError(f"the mesh's bounding box {size.tolist()} m spans more than {MAX_LATTICE_POINTS} lattice "
                         f"points at spacing {spacing:g} m: check its units (scale)")
+    pairs = float(np.prod(nf + 2)) * len(faces)
+    if pairs > MAX_WINDING_PAIRS:
+        raise MeshError(f"voxelising {len(faces)} triangles on a {'x'.join(str(int(c) + 2) for c in nf)} lattice "
+                        f"at spacing {spacing:g} m means {pairs:.3g} point-triangle tests (at most "
+                        f"{MAX_WINDING_PAIRS:.0e}, about 10 minutes): simplify the mesh or raise snow.spacing")
+    n = nf.astype(np.int64)
     off = -0.5 * n * spacing + 0.5 * spacing
     # one extra layer around the box so a shell's outer neighbours are known
     axes = [off[a] + spacing * np.arange(-1, n[a] + 1) for a in range(3)]

@@ -22,6 +22,43 @@ FRAME_FIELDS = {"x": "x", "v": "v", "rho": "rho", "p": "p", "material": "phase",
 """Frame array name -> state field (``material`` is the phase index, named by ``material_names``)."""
 
 
+class FrameError(ValueError):
+    """A run folder has no frames, or a frame file is truncated or not a snowsim frame."""
+
+
+FRAME_KEYS = ("x", "body", "time")
+"""Arrays every frame must hold to be read back (``snowsim render``, ``snowsim export``)."""
+
+
+def list_frames(out: Path) -> list[Path]:
+    """The frame files of a run folder, in frame order; FrameError when there are none."""
+    out = Path(out)
+    frames = sorted((out / "frames").glob("frame_*.npz"))
+    if not frames:
+        raise FrameError(f"{out}: no frames (expected {out}/frames/frame_00000.npz ...): is this a snowsim run folder?")
+    return frames
+
+
+def read_frame(path: Path) -> dict:
+    """The arrays of one frame file (name -> array); FrameError for a truncated or foreign file."""
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise FrameError(f"{path}: cannot read the frame ({type(e).__name__}: {e}); the file is truncated or "
+                         "not a snowsim frame: delete it, or run the scene again with --overwrite") from None
+    missing = [k for k in FRAME_KEYS if k not in data]
+    if missing:
+        raise FrameError(f"{path}: not a snowsim frame (no {', '.join(missing)} array)")
+    n = len(data["x"])
+    if data["x"].ndim != 2 or data["x"].shape[1:] != (3,) or len(data["body"]) != n or any(
+            k in data and len(data[k]) != n for k in ("T", "v", "rho", "p", "material")):
+        raise FrameError(f"{path}: not a snowsim frame (its arrays' lengths do not match x {data['x'].shape})")
+    return data
+
+
 class OutputError(OSError):
     """The output folder cannot be used."""
 

@@ -44,11 +44,23 @@ def _camera(lo, hi, azimuth=35.0, elevation=25.0):
 
 
 def list_frames(out: Path):
-    frames = sorted((out / "frames").glob("frame_*.npz"))
-    if not frames:
-        raise RenderError(f"{out}: no frames (expected {out}/frames/frame_00000.npz ...): "
-                          "is this a snowsim run folder?")
-    return frames
+    """The frame files of a run folder, in order; RenderError when there are none."""
+    from .output import FrameError, list_frames
+
+    try:
+        return list_frames(out)
+    except FrameError as e:
+        raise RenderError(str(e)) from None
+
+
+def read_frame(path: Path) -> dict:
+    """The arrays of one frame file; RenderError for a truncated or foreign file."""
+    from .output import FrameError, read_frame
+
+    try:
+        return read_frame(path)
+    except FrameError as e:
+        raise RenderError(str(e)) from None
 
 
 def scene_range(cfg: dict, T0):
@@ -70,26 +82,37 @@ def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, prog
     from .progress import Progress
 
     out = Path(out)
+    for name, value in (("--tmin", t_min), ("--tmax", t_max)):
+        if value is not None and not math.isfinite(value):
+            raise RenderError(f"{name} must be a finite temperature [°C], got {value!r}")
     frames = list_frames(out)[::max(1, every)]
     try:
-        cfg = tomllib.loads((out / "scene.resolved.toml").read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise RenderError(f"{out}/scene.resolved.toml: cannot read the run's scene ({e})") from None
-    lo = np.asarray(cfg["domain"]["min"], dtype=float)
-    hi = np.asarray(cfg["domain"]["max"], dtype=float)
-    f0 = np.load(frames[0])
+        cfg = tomllib.loads((out / "scene.resolved.toml").read_text(encoding="utf-8"))
+        lo = np.asarray(cfg["domain"]["min"], dtype=float)
+        hi = np.asarray(cfg["domain"]["max"], dtype=float)
+        spacing = float(cfg["snow"]["spacing"])
+        fps = float(cfg["simulation"]["fps"])
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
+        raise RenderError(f"{out}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") from None
+    f0 = read_frame(frames[0])
     T0 = f0["T"] if "T" in f0 else np.zeros(len(f0["x"]))
     a, b = scene_range(cfg, T0)
     t_min = a if t_min is None else t_min
     t_max = b if t_max is None else t_max
+    if not t_min < t_max:
+        raise RenderError(f"--tmin ({t_min:g} °C) must be below --tmax ({t_max:g} °C)")
     right, up, toward = _camera(lo, hi)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     cu, cv = corners @ right, corners @ up
     pad = 0.05 * max(np.ptp(cu), np.ptp(cv))
     dest = out / "render"
-    dest.mkdir(exist_ok=True)
+    if dest.exists() and not dest.is_dir():
+        raise RenderError(f"{dest} exists and is not a folder: move it away (the PNGs are written there)")
+    try:
+        dest.mkdir(exist_ok=True)
+    except OSError as e:
+        raise RenderError(f"{dest}: cannot create the folder ({e})") from None
     dpi = 100
-    spacing = cfg["snow"]["spacing"]
     series = {"time": [], "T_snow": [], "T_object": [], "dQ_snow": [], "dQ_object": []}
     pngs = []
     bar = Progress(len(frames), enabled=progress, rate_unit="frames/s")
@@ -98,7 +121,7 @@ def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, prog
     t_start = time.perf_counter()
     fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
     for k, path in enumerate(frames):
-        f = np.load(path)
+        f = read_frame(path)
         x, T = f["x"].astype(np.float64), (f["T"] if "T" in f else np.zeros(len(f["x"])))
         obj = f["body"] >= 0
         depth = x @ toward
@@ -143,7 +166,7 @@ def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, prog
         written["metrics_plot"] = str(metrics_plot(out / "metrics.csv", dest / "metrics.png"))
     np.savez(dest / "temperature_series.npz", **{k: np.asarray(v) for k, v in series.items()})
     if video:
-        written["video"] = str(_video(pngs, dest / "movie.mp4", cfg["simulation"]["fps"] / max(1, every)))
+        written["video"] = str(_video(pngs, dest / "movie.mp4", fps / max(1, every)))
     return written
 
 
@@ -198,12 +221,30 @@ def read_metrics(path: Path) -> dict:
     """Columns of a run's ``metrics.csv`` as float arrays (name -> array)."""
     import csv
 
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise RenderError(f"{path}: cannot read the metrics ({type(e).__name__}: {e})") from None
     if len(rows) < 2:
         raise RenderError(f"{path}: holds no metrics rows")
     head, body = rows[0], rows[1:]
+    missing = [k for k in METRICS_COLUMNS if k not in head]
+    if missing:
+        raise RenderError(f"{path}: not a snowsim metrics file (no column {', '.join(missing)})")
+    for line, r in enumerate(body, start=2):
+        if len(r) != len(head):
+            raise RenderError(f"{path}: line {line} has {len(r)} values, the header {len(head)}")
+        try:
+            [float(c) for c in r]
+        except ValueError:
+            raise RenderError(f"{path}: line {line} holds a value that is not a number: {r!r}") from None
     return {name: np.array([float(r[k]) for r in body]) for k, name in enumerate(head)}
+
+
+METRICS_COLUMNS = ("time", "scattered_mass", "footprint_depth", "footprint_volume", "T_snow_min", "T_snow_mean",
+                   "T_snow_max")
+"""Columns of ``metrics.csv`` the metrics plot reads."""
 
 
 def metrics_plot(csv_path: Path, path: Path) -> Path:

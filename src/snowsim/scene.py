@@ -23,6 +23,9 @@ from .schema import REQUIRED, Field, Section, TableArray
 MAX_PARTICLES = 50_000_000
 """Largest particle count a scene may ask for."""
 
+MAX_FRAMES = 1_000_000
+"""Most frames a run may write (duration x fps)."""
+
 MAX_GRID_CELLS = 200_000_000
 """Largest neighbour grid (domain volume / h^3) a scene may ask for."""
 
@@ -61,6 +64,10 @@ class Scene:
         return (sum(len(region_points(r, s)) for r in self.config["regions"])
                 + sum(len(body_points(b, s)) for b in self.config["bodies"]))
 
+    def memory_estimate(self) -> float:
+        """Approximate peak memory of a run [bytes] (see :data:`BYTES_PER_PARTICLE`)."""
+        return memory_estimate(self.config, self.particle_count())
+
 
 # --------------------------------------------------------------------------
 # Built-in scenes
@@ -97,7 +104,7 @@ def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
     if path.is_file():
         label = src
         try:
-            text = path.read_text(encoding="utf-8")
+            text = path.read_text(encoding="utf-8-sig")  # a byte-order mark some editors write is not TOML
         except (OSError, UnicodeDecodeError) as e:
             raise SceneError(label, "", f"cannot read the file ({e})") from None
         origin = str(path.resolve())
@@ -119,6 +126,9 @@ def parse_scene(text: str, label: str = "<string>", overrides: dict | None = Non
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(label, "", f"not valid TOML: {e}") from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise SceneError(label, "", "arrays or inline tables are nested too deeply (no scene key nests "
+                         "more than 3 levels)") from None
     if overrides:
         raw = _merge(raw, overrides)
     base = Path(origin).parent if origin and not origin.startswith("builtin:") else None
@@ -172,7 +182,7 @@ def _resolve_file(item: dict, name: str, key: str, shape: str, load, error, requ
     required: what to ask for when the key is empty although the shape needs it (None: optional).
     ``snowsim:NAME`` paths (shipped data) are kept as they are, so the resolved scene stays portable.
     """
-    from .meshes import PACKAGE_PREFIX, resolve_data_path
+    from .meshes import PACKAGE_PREFIX, MeshError, resolve_data_path
 
     value = item[key]
     if item["shape"] != shape:
@@ -183,10 +193,10 @@ def _resolve_file(item: dict, name: str, key: str, shape: str, load, error, requ
         if required:
             raise SceneError(file, f"{name}.{key}", f"required with shape = '{shape}': {required}")
         return
-    path = resolve_data_path(value, base)
     try:
+        path = resolve_data_path(value, base)
         load(path)
-    except error as e:
+    except (error, MeshError) as e:
         raise SceneError(file, f"{name}.{key}", str(e)) from None
     if not value.startswith(PACKAGE_PREFIX):
         item[key] = str(path)
@@ -300,12 +310,14 @@ def _value(v: Any, f: Field, name: str, file: str):
 
 
 def _cross_checks(cfg: dict, file: str):
-    from .meshes import MeshError
-
     sim, dom, snow = cfg["simulation"], cfg["domain"], cfg["snow"]
     if sim["dt_min"] > sim["dt_max"]:
         raise SceneError(file, "simulation.dt_min",
                          f"must be <= simulation.dt_max ({sim['dt_max']!r}), got {sim['dt_min']!r}")
+    frames = sim["duration"] * sim["fps"]
+    if frames > MAX_FRAMES:
+        raise SceneError(file, "simulation.fps", f"{sim['fps']!r} frames/s over simulation.duration = "
+                         f"{sim['duration']!r} s would write {frames:.3g} frames; at most {MAX_FRAMES} allowed")
     visc = snow["viscosity"]
     if visc["eta_updates"] < 0:  # -1, automatic (schema): the implicit pressure's larger steps need 8
         visc["eta_updates"] = 8 if sim["pressure_solver"] == "implicit" else 0
@@ -321,6 +333,8 @@ def _cross_checks(cfg: dict, file: str):
                          f"{MAX_GRID_CELLS} allowed: shrink the domain or raise snow.spacing")
     total = 0
     eps = 1e-9 * max(1.0, max(abs(c) for c in lo + hi))
+    spacing = snow["spacing"]
+    snow_points, least = [], 0.0
     for i, r in enumerate(cfg["regions"]):
         name = f"regions[{i}]"
         for a in range(3):
@@ -329,13 +343,28 @@ def _cross_checks(cfg: dict, file: str):
                                  f"must be greater than {name}.min[{a}] ({r['min'][a]!r}), got {r['max'][a]!r}")
             if r["min"][a] < lo[a] - eps or r["max"][a] > hi[a] + eps:
                 raise SceneError(file, name, f"box {r['min']}..{r['max']} must lie inside the domain {lo}..{hi}")
-        count = len(region_points(r, snow["spacing"]))
-        if count == 0:
-            raise SceneError(file, name,
-                             f"holds no particle at spacing {snow['spacing']:g} m (box thinner than the spacing)")
-        total += count
+        if r["shape"] == "heightfield" and not r["height_map"] and r["wavelength"] < spacing:
+            raise SceneError(file, f"{name}.wavelength", f"must be at least snow.spacing ({spacing:g} m): a surface "
+                             f"feature smaller than a particle cannot be sampled; got {r['wavelength']!r}")
+        estimate = _lattice_size(r["min"], r["max"], spacing)
+        total += estimate
         if total > MAX_PARTICLES:
-            raise SceneError(file, "regions", f"more than {MAX_PARTICLES} particles requested; raise snow.spacing")
+            raise SceneError(file, name, f"would hold about {estimate:.3g} particles at spacing {spacing:g} m "
+                             f"({total:.3g} in all); at most {MAX_PARTICLES:.3g} allowed: make it smaller "
+                             "or raise snow.spacing")
+        # a lower bound for the memory check before sampling: a height field keeps at least the part
+        # of its box below the lowest surface (noise: 1 - roughness of it; a height map: none known)
+        least += estimate if r["shape"] == "box" else 0.0 if r["height_map"] else estimate * (1 - r["roughness"])
+    _check_memory(cfg, file, least)
+    total = 0
+    for i, r in enumerate(cfg["regions"]):
+        name = f"regions[{i}]"
+        pts = region_points(r, spacing)
+        if len(pts) == 0:
+            raise SceneError(file, name,
+                             f"holds no particle at spacing {spacing:g} m (box thinner than the spacing)")
+        snow_points.append(pts)
+        total += len(pts)
         r.setdefault("temperature", snow["temperature"])
     sint = cfg["sintering"]
     if not sint["warm_limit"] > sint["cold_limit"]:
@@ -345,16 +374,9 @@ def _cross_checks(cfg: dict, file: str):
     if heat["kernel_ratio"] > snow["smoothing_ratio"]:
         raise SceneError(file, "heat.kernel_ratio", f"must be <= snow.smoothing_ratio ({snow['smoothing_ratio']!r}): "
                          f"the heat kernel uses the SPH neighbour list; got {heat['kernel_ratio']!r}")
+    _check_bodies(cfg, file, snow_points, total)
     for i, b in enumerate(cfg["bodies"]):
         name = f"bodies[{i}]"
-        try:
-            count = len(body_points(b, snow["spacing"]))
-        except MeshError as e:  # a bounding box far too large for the spacing
-            raise SceneError(file, f"{name}.mesh", str(e)) from None
-        if count == 0:
-            raise SceneError(file, name, f"holds no particle at spacing {snow['spacing']:g} m (make it larger)")
-        if any(not lo[a] <= b["position"][a] <= hi[a] for a in range(3)):
-            raise SceneError(file, f"{name}.position", f"must lie inside the domain {lo}..{hi}, got {b['position']}")
         starts = [ph["start"] for ph in b["script"]]
         for k in range(1, len(starts)):
             if not starts[k] > starts[k - 1]:
@@ -363,6 +385,134 @@ def _cross_checks(cfg: dict, file: str):
         if b["motion"] == "scripted" and (not starts or starts[0] > 0):
             raise SceneError(file, f"{name}.script", "a 'scripted' body needs a phase starting at 0 "
                              "(or use motion = 'dynamic' to fall freely until the first phase)")
+
+
+OVERLAP_FRACTION = 0.9
+"""A body particle closer than this fraction of the spacing to a snow particle or to another
+body's particle overlaps it (touching lattices are one spacing apart; interleaved ones at most
+sqrt(3)/2 = 0.87 spacings, so a body buried in snow is caught at any lattice offset)."""
+
+
+def _lattice_size(lo, hi, spacing: float) -> float:
+    """Number of lattice points of a box (the ``floor(L/s + 1e-6)`` a side of :func:`_box_points`),
+    in floating point, so that an absurd box does not overflow an integer."""
+    return math.prod(float(max(0.0, math.floor((hi[a] - lo[a]) / spacing + 1e-6))) for a in range(3))
+
+
+def _body_lattice_size(body: dict, spacing: float) -> float:
+    """How many lattice points sampling the body allocates (an upper bound on its particles)."""
+    if body["shape"] == "box":
+        return _lattice_size([0.0] * 3, body["size"], spacing)
+    if body["shape"] == "sphere":
+        k = math.ceil(body["radius"] / spacing) + 1
+        return float(2 * k + 1) ** 3
+    from .meshes import load_mesh, resolve_data_path
+
+    v, _ = load_mesh(resolve_data_path(body["mesh"], None))
+    size = (v.max(0) - v.min(0)) * body["scale"]
+    return math.prod(float(math.floor(size[a] / spacing + 1e-6) + 2) for a in range(3))
+
+
+def body_world_points(body: dict, spacing: float):
+    """A body's particle positions [m] at t = 0 (world frame), shape (n, 3)."""
+    import numpy as np
+
+    from .rigid_bodies import quat_from_euler_xyz, quat_to_matrix
+
+    rot = quat_to_matrix(quat_from_euler_xyz(body["rotation"]))
+    return np.asarray(body["position"]) + body_points(body, spacing) @ rot.T
+
+
+BYTES_PER_PARTICLE = {"float32": (600.0, 1400.0), "float64": (900.0, 2100.0)}
+"""Memory per particle [bytes] of a run at smoothing_ratio 2: (fields, neighbour list); the
+neighbour part scales with (smoothing_ratio / 2)^3.  Measured as the peak resident size of a
+few steps of snow blocks of 13,824 and 110,592 particles (1.7 kB with float32, 2.4 kB with
+float64, the implicit pressure 5 % more), rounded up."""
+
+FIXED_BYTES = 300e6
+"""Interpreter, NumPy, Numba and the compiled kernels [bytes]."""
+
+
+def memory_estimate(config: dict, particles: int) -> float:
+    """Approximate peak memory [bytes] of a run of the resolved scene with ``particles`` particles."""
+    snow, dom = config["snow"], config["domain"]
+    h = snow["spacing"] * snow["smoothing_ratio"]
+    fields, pairs = BYTES_PER_PARTICLE[config["simulation"]["precision"]]
+    cells = math.prod(math.ceil((dom["max"][a] - dom["min"][a]) / h) + 2 for a in range(3))
+    return FIXED_BYTES + particles * (fields + pairs * (snow["smoothing_ratio"] / 2) ** 3) + 8.0 * cells
+
+
+def physical_memory() -> float | None:
+    """This machine's physical memory [bytes], or None where the OS does not say."""
+    import os
+
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _check_bodies(cfg: dict, file: str, snow_points: list, snow_total: int):
+    """Each body: a size the lattice can hold (estimated before sampling), inside the domain,
+    clear of the snow and of the other bodies, a name of its own; then the run's memory."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    from .meshes import MeshError
+
+    spacing = cfg["snow"]["spacing"]
+    lo, hi = np.asarray(cfg["domain"]["min"]), np.asarray(cfg["domain"]["max"])
+    eps = 1e-9 * max(1.0, float(np.abs(np.concatenate([lo, hi])).max()))
+    seen: dict[str, int] = {}
+    total, placed = snow_total, []
+    for i, b in enumerate(cfg["bodies"]):
+        name = f"bodies[{i}]"
+        b.setdefault("name", f"body_{i}" if i else "body")
+        if b["name"] in seen:
+            raise SceneError(file, f"{name}.name", f"{b['name']!r} is already the name of bodies[{seen[b['name']]}]; "
+                             "each body needs its own name (outputs are keyed by it)")
+        seen[b["name"]] = i
+        try:
+            lattice = _body_lattice_size(b, spacing)
+        except MeshError as e:
+            raise SceneError(file, f"{name}.mesh", str(e)) from None
+        if lattice > MAX_PARTICLES or total + lattice > 2 * MAX_PARTICLES:
+            raise SceneError(file, name, f"a {b['shape']} this large would be sampled on about {lattice:.3g} lattice "
+                             f"points at spacing {spacing:g} m; at most {MAX_PARTICLES:.3g} allowed: make it smaller "
+                             "(check its units) or raise snow.spacing")
+        try:
+            world = body_world_points(b, spacing)
+        except MeshError as e:  # a bounding box far too large for the spacing
+            raise SceneError(file, f"{name}.mesh", str(e)) from None
+        if len(world) == 0:
+            raise SceneError(file, name, f"holds no particle at spacing {spacing:g} m (make it larger)")
+        total += len(world)
+        if total > MAX_PARTICLES:
+            raise SceneError(file, name, f"brings the scene to {total} particles; at most {MAX_PARTICLES} allowed")
+        wlo, whi = world.min(0), world.max(0)
+        if np.any(wlo < lo - eps) or np.any(whi > hi + eps):
+            raise SceneError(file, f"{name}.position", "the body reaches outside the domain "
+                             f"{lo.tolist()}..{hi.tolist()} (its particles span {np.round(wlo, 6).tolist()}.."
+                             f"{np.round(whi, 6).tolist()} m): "
+                             "move it or enlarge the domain")
+        for what, pts in [("the snow", p) for p in snow_points] + [(f"bodies[{j}]", p) for j, p in placed]:
+            d, k = cKDTree(pts).query(world, distance_upper_bound=OVERLAP_FRACTION * spacing)
+            hit = np.isfinite(d)
+            if hit.any():
+                where = np.round(world[np.argmax(hit)], 6).tolist()
+                raise SceneError(file, f"{name}.position", f"the body overlaps {what}: {int(hit.sum())} of its "
+                                 f"{len(world)} particles lie within {OVERLAP_FRACTION:g} spacings of its particles "
+                                 f"(e.g. at {where} m); place it clear of it")
+        placed.append((i, world))
+    _check_memory(cfg, file, total)
+
+
+def _check_memory(cfg: dict, file: str, particles: float):
+    """SceneError when a run of ``particles`` particles would need more memory than the machine has."""
+    need, have = memory_estimate(cfg, particles), physical_memory()
+    if have is not None and need > have:
+        raise SceneError(file, "snow.spacing", f"a run of {particles:.4g} particles needs about {need / 1e9:.1f} GB "
+                         f"of memory; this machine has {have / 1e9:.1f} GB: raise snow.spacing or shrink the regions")
 
 
 def region_points(region: dict, spacing: float):
@@ -385,7 +535,7 @@ def _box_points(region: dict, spacing: float):
     n = np.floor((hi - lo) / spacing + 1e-6).astype(np.int64)
     if np.any(n <= 0):
         return np.zeros((0, 3))
-    if int(np.prod(n)) > MAX_PARTICLES:
+    if float(np.prod(n.astype(np.float64))) > MAX_PARTICLES:
         return np.zeros((MAX_PARTICLES + 1, 0))  # only its length is used by the check
     # centre the lattice inside the box
     off = lo + 0.5 * ((hi - lo) - n * spacing) + 0.5 * spacing

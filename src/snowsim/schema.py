@@ -99,7 +99,7 @@ SIMULATION = Section(
         # simulated time to run [s]
         "duration": _pos("Simulated time to run.", 1.0, "s", hi=1e6),
         # output frames per simulated second
-        "fps": _pos("Output frames per simulated second.", 30.0, "1/s", hi=1e5),
+        "fps": Field("float", 30.0, "Output frames per simulated second (at least one frame per 1000 s).", "1/s", lo=1e-3, hi=1e5),
         # upper bound of the adaptive time step [s]
         "dt_max": _pos("Largest time step the adaptive stepper may take.", 1e-3, "s", hi=1.0),
         # a step below this means the run has gone unstable: stop with an error [s]
@@ -277,7 +277,7 @@ BODY = Section(
     "A rigid body sampled with particles on the snow lattice.",
     {
         # free-text name
-        "name": Field("str", "body", "Name of the body (used in outputs)."),
+        "name": Field("str", None, "Name of the body (used in outputs; each its own). Default: 'body' for bodies[0], 'body_<i>' for bodies[i]."),
         # primitive shape, or a triangle mesh file voxelised at the snow spacing
         "shape": Field("choice", REQUIRED, "Shape of the body: a primitive, or 'mesh' (a closed triangle mesh file voxelised at the snow spacing).", choices=("box", "sphere", "mesh")),
         # mesh file (shape = 'mesh'): OBJ, STL, PLY, GLB/GLTF, OFF; relative to the scene file; 'snowsim:NAME' = shipped with snowsim
