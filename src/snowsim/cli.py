@@ -1,4 +1,4 @@
-"""Command line: ``snowsim run | render | scenes | validate | schema``.
+"""Command line: ``snowsim run | render | export | scenes | validate | schema``.
 
 Exit codes: 0 success; 2 bad input (scene, arguments, output folder);
 3 the simulation became unstable (frames so far and summary.json are kept);
@@ -67,6 +67,17 @@ def _parser() -> argparse.ArgumentParser:
     rd.add_argument("--every", type=int, default=1, help="render every k-th frame (default 1)")
     rd.add_argument("--no-video", action="store_true", help="PNG frames and plot only")
     rd.add_argument("--quiet", action="store_true", help="no progress display")
+
+    ex = sub.add_parser("export", help="write a run's frames as VTK (ParaView), PLY (Blender, Houdini, MeshLab) "
+                                       "and USD (Houdini, Blender, Omniverse) under RUN/export/")
+    ex.add_argument("out", metavar="RUN", help="a run folder written by `snowsim run`")
+    ex.add_argument("--format", default="vtk,ply,usd", help="comma-separated: vtk, ply, usd (default: all three)")
+    ex.add_argument("--surface", action="store_true", help="also reconstruct the snow surface per frame (splashsurf)")
+    ex.add_argument("--frames", metavar="A:B", help="frames A to B inclusive (A: or :B; default: all)")
+    ex.add_argument("--surface-option", action="append", default=[], metavar="KEY=VALUE",
+                    help="surface reconstruction setting (smoothing_length, cube_size, iso_threshold, "
+                         "smoothing_iterations, min_triangles; see docs/output-format.md); repeatable")
+    ex.add_argument("--quiet", action="store_true", help="no progress display")
 
     sub.add_parser("scenes", help="list the built-in scenes")
 
@@ -199,8 +210,29 @@ def _cmd_render(args) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"run": _cmd_run, "render": _cmd_render, "scenes": _cmd_scenes, "validate": _cmd_validate,
-             "schema": _cmd_schema}
+def _cmd_export(args) -> int:
+    from .export import ExportError, export_run
+
+    options = {}
+    for item in args.surface_option:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            return _error(f"--surface-option must be KEY=VALUE, got {item!r}", EXIT_INPUT)
+        options[key.strip()] = value.strip()
+    try:
+        done = export_run(args.out, args.format, surface=args.surface, frames=args.frames,
+                          surface_options=options, progress=not args.quiet)
+    except ExportError as e:
+        return _error(str(e), EXIT_INPUT)
+    except OSError as e:
+        return _error(f"{Path(args.out) / 'export'}: cannot be written ({e.strerror or e})", EXIT_OUTPUT)
+    print(f"{done['frames']} frames, {len(done['files'])} files in {Path(args.out) / 'export'} "
+          f"({done['seconds']:.1f} s)")
+    return EXIT_OK
+
+
+_COMMANDS = {"run": _cmd_run, "render": _cmd_render, "export": _cmd_export, "scenes": _cmd_scenes,
+             "validate": _cmd_validate, "schema": _cmd_schema}
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,196 @@
+"""``snowsim export RUN_DIR``: a run's frames as files ParaView, Blender and Houdini open.
+
+Formats (registry :data:`FORMATS`, chosen by name): ``vtk`` (``export/vtk/*.vtu`` and
+``export/run.pvd``), ``ply`` (``export/ply/*.ply``), ``usd`` (``export/run.usdc``).  With
+``surface`` the snow surface is reconstructed per frame (``surface_splashsurf``) and written in
+every chosen format.  The layout and every attribute are in docs/output-format.md.
+
+Needs the ``export`` extra (meshio, usd-core, pysplashsurf); each format imports only its own.
+"""
+
+from __future__ import annotations
+
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+FORMATS = ("vtk", "ply", "usd")
+"""Export formats, by the names the CLI and the API take."""
+
+EXPORTED = ("x", "v", "rho", "p", "T", "material", "body", "time", "body_position", "body_orientation")
+"""Frame arrays an export reads."""
+
+_NEEDS = {"vtk": ("meshio", "meshio"), "usd": ("pxr", "usd-core"), "surface": ("pysplashsurf", "pysplashsurf")}
+
+
+class ExportError(ValueError):
+    """The run cannot be exported as asked (message says why and what to do)."""
+
+
+def parse_formats(text: str | list) -> list[str]:
+    """``"vtk,usd"`` -> ["vtk", "usd"]; ExportError naming an unknown one."""
+    names = [t.strip().lower() for t in (text.split(",") if isinstance(text, str) else text) if t.strip()]
+    bad = [n for n in names if n not in FORMATS]
+    if bad or not names:
+        raise ExportError(f"--format: unknown format {', '.join(map(repr, bad)) or '(none)'}; "
+                          f"allowed: {', '.join(FORMATS)} (comma-separated)")
+    return list(dict.fromkeys(names))
+
+
+def parse_frames(text: str | None, count: int) -> range:
+    """Frame numbers of ``"A:B"`` (A to B inclusive; A or B may be left out) among ``count`` frames."""
+    if text is None or text.strip() in ("", ":"):
+        return range(count)
+    parts = text.split(":")
+    try:
+        if len(parts) == 1:
+            a = b = int(parts[0])
+        elif len(parts) == 2:
+            a = int(parts[0]) if parts[0].strip() else 0
+            b = int(parts[1]) if parts[1].strip() else count - 1
+        else:
+            raise ValueError
+    except ValueError:
+        raise ExportError(f"--frames must be A:B, A: or :B (frame numbers, inclusive), got {text!r}") from None
+    if not (0 <= a <= b < count):
+        raise ExportError(f"--frames {text}: the run has frames 0..{count - 1}; need 0 <= A <= B <= {count - 1}")
+    return range(a, b + 1)
+
+
+def check_available(formats: list[str], surface: bool):
+    """ExportError naming the missing package and the install command, before any work."""
+    import importlib.util
+
+    for key in [*formats, *(["surface"] if surface else [])]:
+        if key in _NEEDS:
+            module, package = _NEEDS[key]
+            if importlib.util.find_spec(module) is None:
+                raise ExportError(f"{'--surface' if key == 'surface' else key} needs {package}: "
+                                  "pip install 'snowsim[export]'")
+
+
+def export_run(run: str | Path, formats=("vtk",), surface: bool = False, frames: str | None = None,
+               surface_options: dict | None = None, progress: bool = True) -> dict:
+    """Export the frames of the run folder ``run``; returns {"files": [...], "frames": n, "seconds": s}."""
+    from ..output import FrameError, list_frames, read_frame
+    from ..progress import Progress
+    from .bodies import body_meshes, place
+    from .surface_splashsurf import SurfaceParams, reconstruct
+
+    run = Path(run)
+    formats = parse_formats(formats)
+    check_available(formats, surface)
+    try:
+        params = SurfaceParams.from_options(surface_options)
+    except ValueError as e:
+        raise ExportError(f"--surface-option: {e}") from None
+    try:
+        paths = list_frames(run)
+        cfg = tomllib.loads((run / "scene.resolved.toml").read_text(encoding="utf-8"))
+        spacing, rho0 = float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"])
+        fps = float(cfg["simulation"]["fps"])
+    except FrameError as e:
+        raise ExportError(str(e)) from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
+        raise ExportError(f"{run}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") from None
+    selected = parse_frames(frames, len(paths))
+    try:
+        meshes = body_meshes(cfg)
+    except Exception as e:  # noqa: BLE001 - a moved or changed mesh file, of any kind of error
+        raise ExportError(f"{run}: cannot rebuild the bodies' meshes ({type(e).__name__}: {e})") from None
+    dest = run / "export"
+    if dest.exists() and not dest.is_dir():
+        raise ExportError(f"{dest} exists and is not a folder: move it away")
+    writers = _Writers(dest, formats, fps, spacing, meshes, surface)
+    bar = Progress(len(selected), enabled=progress, rate_unit="frames/s")
+    t0 = time.perf_counter()
+    try:
+        for i, k in enumerate(selected):
+            try:
+                f = read_frame(paths[k])
+            except FrameError as e:
+                raise ExportError(str(e)) from None
+            missing = [key for key in EXPORTED if key not in f]
+            if missing:
+                raise ExportError(f"{paths[k]}: has no {', '.join(missing)} array (written by an older snowsim?)")
+            snow = f["body"] < 0
+            surf = reconstruct(f["x"][snow], f["T"][snow], spacing, rho0, params) if surface else None
+            bodies = [(m, place(m, f["body_position"][b], f["body_orientation"][b]),
+                       float(f["T"][f["body"] == b].mean())) for b, m in enumerate(meshes)]
+            writers.frame(k, f, snow, bodies, surf)
+            el = time.perf_counter() - t0
+            bar.update(i + 1, float(f["time"]), (i + 1) / max(el, 1e-9), el)
+    finally:
+        bar.close()
+    files = writers.close()
+    return {"files": [str(p) for p in files], "frames": len(selected), "seconds": time.perf_counter() - t0}
+
+
+class _Writers:
+    """The chosen formats' writers, fed frame by frame."""
+
+    def __init__(self, dest: Path, formats, fps, spacing, meshes, surface):
+        self.dest, self.formats, self.surface, self.files, self.pvd = dest, formats, surface, [], []
+        for fmt in formats:
+            if fmt in ("vtk", "ply"):
+                (dest / fmt).mkdir(parents=True, exist_ok=True)
+        dest.mkdir(parents=True, exist_ok=True)
+        self.usd = None
+        if "usd" in formats:
+            from .usd import UsdWriter
+
+            self.usd = UsdWriter(dest / "run.usdc", fps, spacing, meshes, surface)
+
+    def frame(self, k: int, f: dict, snow: np.ndarray, bodies, surf):
+        n = len(f["x"])
+        data = {"v": f["v"], "rho": f["rho"], "p": f["p"], "T": f["T"], "material": f["material"].astype(np.int32),
+                "body": f["body"].astype(np.int32), "id": np.arange(n, dtype=np.int32)}
+        t = float(f["time"])
+        if "vtk" in self.formats:
+            from .vtk import write_vtu
+
+            vdir = self.dest / "vtk"
+            self._add(write_vtu(vdir / f"particles_{k:05d}.vtu", f["x"], data), t, 0)
+            for part, (m, verts, temp) in enumerate(bodies, start=1):
+                self._add(write_vtu(vdir / f"body_{_safe(m.name)}_{k:05d}.vtu", verts,
+                                    {"T": np.full(len(verts), temp, np.float32)}, m.faces), t, part)
+            if surf is not None:
+                self._add(write_vtu(vdir / f"surface_{k:05d}.vtu", surf.vertices,
+                                    {"T": surf.T, "Normals": surf.normals}, surf.faces), t, len(bodies) + 1)
+        if "ply" in self.formats:
+            from .ply import write_ply
+
+            pdir = self.dest / "ply"
+            note = f"snowsim frame {k} t = {t!r} s"
+            self.files.append(write_ply(pdir / f"particles_{k:05d}.ply", f["x"], data, comment=note))
+            for m, verts, temp in bodies:
+                self.files.append(write_ply(pdir / f"body_{_safe(m.name)}_{k:05d}.ply", verts,
+                                            {"T": np.full(len(verts), temp, np.float32)}, m.faces, note))
+            if surf is not None:
+                self.files.append(write_ply(pdir / f"surface_{k:05d}.ply", surf.vertices,
+                                            {"normal": surf.normals, "T": surf.T}, surf.faces, note))
+        if self.usd is not None:
+            self.usd.frame(t, f["x"][snow], f["v"][snow], f["T"][snow], f["rho"][snow], f["body_position"],
+                           f["body_orientation"], surf)
+
+    def _add(self, path: Path, t: float, part: int):
+        self.files.append(path)
+        self.pvd.append((t, part, f"vtk/{path.name}"))
+
+    def close(self) -> list[Path]:
+        if "vtk" in self.formats:
+            from .vtk import write_pvd
+
+            self.files.append(write_pvd(self.dest / "run.pvd", self.pvd))
+        if self.usd is not None:
+            self.files.append(self.usd.close())
+        return self.files
+
+
+def _safe(name: str) -> str:
+    """A body name as a file-name part: letters, digits, - and _ kept, anything else _."""
+    out = "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+    return out or "body"
+
