@@ -231,3 +231,58 @@ def test_export_of_a_folder_without_frames_or_with_a_truncated_frame(run, tmp_pa
     f.write_bytes(f.read_bytes()[:300])
     code, _, err = _cli(["export", str(r), "--quiet", "--format", "vtk"])
     assert code == 2 and "frame_00002.npz" in err and "truncated" in err and err.count("\n") == 1
+
+
+def _blender_or_skip():
+    from snowsim.render import RenderError
+    from snowsim.render_blender import find_blender
+
+    try:
+        return find_blender()
+    except RenderError:
+        pytest.skip("no Blender here (apt install blender, or pip install bpy and set SNOWSIM_BLENDER)")
+
+
+def test_blender_render_shows_the_snow_and_the_hot_box(run, tmp_path):
+    """Rendered by the real Blender: the white snow fills a good part of the picture, and with the
+    temperature colours the 40 °C box is red where the -5 °C snow is blue."""
+    import shutil
+
+    import imageio.v3 as iio
+
+    from snowsim.render_blender import render_blender
+
+    _blender_or_skip()
+    r = tmp_path / "run"
+    shutil.copytree(run, r, ignore=shutil.ignore_patterns("export"))
+    for colour in ("snow", "temperature"):
+        w = render_blender(r, every=5, colour=colour, samples=4, width=320, height=240, progress=False, video=False)
+        assert len(w["frames"]) == 2
+        img = iio.imread(w["frames"][1])[..., :3].astype(int)
+        assert img.shape == (240, 320, 3) and img.std() > 10
+        if colour == "snow":
+            white = (img.min(-1) > 170) & (np.ptp(img, -1) < 30)
+            assert white.mean() > 0.05, white.mean()
+        else:
+            red = (img[..., 0] > 150) & (img[..., 1] < 90) & (img[..., 2] < 90)
+            blue = (img[..., 2] > 150) & (img[..., 0] < 90)
+            assert red.mean() > 0.002 and blue.mean() > 0.05, (red.mean(), blue.mean())
+
+
+def test_render_auto_falls_back_to_matplotlib_without_blender(run, tmp_path, monkeypatch):
+    import shutil
+
+    import snowsim.render_blender as rb
+    from snowsim.render import RenderError
+
+    def missing(explicit=None):
+        raise RenderError("--engine blender: Blender not found")
+
+    monkeypatch.setattr(rb, "find_blender", missing)
+    r = tmp_path / "run"
+    shutil.copytree(run, r, ignore=shutil.ignore_patterns("export"))
+    code, out, err = _cli(["render", str(r), "--no-video", "--every", "5"])
+    assert code == 0, err
+    assert "rendering the particles with matplotlib" in err and "(matplotlib)" in out
+    code, _, err = _cli(["render", str(r), "--no-video", "--engine", "blender", "--quiet"])
+    assert code == 2 and "Blender not found" in err and err.count("\n") == 1

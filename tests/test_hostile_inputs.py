@@ -211,7 +211,7 @@ def test_render_bad_input(run_dir, tmp_path, case):
         text = (run / "scene.resolved.toml").read_text()
         (run / "scene.resolved.toml").write_text(text.replace("[domain]", "[domain_]"))
         words = ["scene.resolved.toml", "KeyError"]
-    code, _, err = _cli(["render", str(run), "--quiet", "--no-video", *args])
+    code, _, err = _cli(["render", str(run), "--quiet", "--no-video", "--engine", "matplotlib", *args])
     assert code == 2, err
     assert err.count("\n") == 1 and "Traceback" not in err, err
     for w in words:

@@ -26,7 +26,7 @@ def small_run(tmp_path_factory):
 
 
 def test_render_writes_frames_video_and_plot(small_run, capsys):
-    assert main(["render", str(small_run), "--quiet"]) == 0
+    assert main(["render", str(small_run), "--quiet", "--engine", "matplotlib"]) == 0
     r = small_run / "render"
     pngs = sorted(r.glob("frame_*.png"))
     assert len(pngs) == 4  # frames 0..3
@@ -45,6 +45,6 @@ def test_render_writes_frames_video_and_plot(small_run, capsys):
 
 
 def test_render_of_a_folder_without_frames_fails_cleanly(tmp_path, capsys):
-    assert main(["render", str(tmp_path), "--quiet"]) == 2
+    assert main(["render", str(tmp_path), "--quiet", "--engine", "matplotlib"]) == 2
     err = capsys.readouterr().err
     assert "no frames" in err and "Traceback" not in err

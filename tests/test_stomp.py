@@ -122,7 +122,7 @@ def test_warm_shoe_warms_the_snow(stomp_run):
 
 
 def test_render_frames_and_metrics_plot(stomp_run, capsys):
-    assert main(["render", str(stomp_run), "--every", "40", "--no-video", "--quiet"]) == 0
+    assert main(["render", str(stomp_run), "--every", "40", "--no-video", "--quiet", "--engine", "matplotlib"]) == 0
     out = capsys.readouterr().out
     assert "metrics.png" in out
     assert (stomp_run / "render" / "metrics.png").stat().st_size > 10_000

@@ -66,6 +66,16 @@ def _parser() -> argparse.ArgumentParser:
     rd.add_argument("--tmax", type=float, help="temperature at the red end [°C] (default: from the scene)")
     rd.add_argument("--every", type=int, default=1, help="render every k-th frame (default 1)")
     rd.add_argument("--no-video", action="store_true", help="PNG frames and plot only")
+    rd.add_argument("--engine", choices=("auto", "matplotlib", "blender"), default="auto",
+                    help="blender: the snow surface and the bodies rendered by Blender (Cycles); matplotlib: the "
+                         "particles as discs, with the temperature and metrics plots; auto (default): blender "
+                         "where it is found, else matplotlib")
+    rd.add_argument("--color", choices=("snow", "temperature"), default="snow",
+                    help="Blender: white snow, or coloured by temperature with the paper's map (default snow)")
+    rd.add_argument("--blender", metavar="PATH",
+                    help="the Blender executable, or a Python with the bpy module (default: $SNOWSIM_BLENDER, "
+                         "then `blender` on the PATH)")
+    rd.add_argument("--samples", type=int, default=16, help="Blender: Cycles samples per pixel (default 16)")
     rd.add_argument("--quiet", action="store_true", help="no progress display")
 
     ex = sub.add_parser("export", help="write a run's frames as VTK (ParaView), PLY (Blender, Houdini, MeshLab) "
@@ -189,22 +199,51 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_render(args) -> int:
+    import importlib.util
+
+    if args.every < 1:
+        return _error("--every must be >= 1", EXIT_INPUT)
+    if args.samples < 1:
+        return _error("--samples must be >= 1", EXIT_INPUT)
+    engine = args.engine
     try:
-        from .render import RenderError, render_run
+        from .render import RenderError
     except ImportError as e:  # pragma: no cover - depends on the installation
         return _error(f"rendering needs matplotlib, imageio and imageio-ffmpeg ({e}): pip install -e '.[render]'",
                       EXIT_INPUT)
-    if args.every < 1:
-        return _error("--every must be >= 1", EXIT_INPUT)
+    if engine == "auto":
+        from .render_blender import find_blender
+
+        try:
+            find_blender(args.blender)
+            engine = "blender" if importlib.util.find_spec("pysplashsurf") else "matplotlib"
+        except RenderError:
+            engine = "matplotlib"
+        if engine == "matplotlib" and not args.quiet:
+            print("snowsim: rendering the particles with matplotlib (Blender or pysplashsurf not found; "
+                  "--engine blender renders the snow surface)", file=sys.stderr)
     try:
-        written = render_run(args.out, args.tmin, args.tmax, every=args.every, progress=not args.quiet,
-                             video=not args.no_video)
+        if engine == "blender":
+            from .render_blender import render_blender
+
+            if importlib.util.find_spec("pysplashsurf") is None:
+                return _error("--engine blender renders the snow surface, which needs pysplashsurf: "
+                              "pip install -e '.[export]'", EXIT_INPUT)
+            written = render_blender(args.out, args.tmin, args.tmax, every=args.every, colour=args.color,
+                                     blender=args.blender, samples=args.samples, progress=not args.quiet,
+                                     video=not args.no_video)
+        else:
+            from .render import render_run
+
+            written = render_run(args.out, args.tmin, args.tmax, every=args.every, progress=not args.quiet,
+                                 video=not args.no_video)
     except RenderError as e:
         return _error(str(e), EXIT_INPUT)
     except ImportError as e:
         return _error(f"rendering needs matplotlib, imageio and imageio-ffmpeg ({e}): pip install -e '.[render]'",
                       EXIT_INPUT)
-    print(f"{len(written['frames'])} frames in {Path(args.out) / 'render'}; plot: {written['plot']}"
+    print(f"{len(written['frames'])} frames in {Path(args.out) / 'render'} ({engine})"
+          + (f"; plot: {written['plot']}" if "plot" in written else "")
           + (f"; metrics: {written['metrics_plot']}" if "metrics_plot" in written else "")
           + (f"; video: {written['video']}" if "video" in written else ""))
     return EXIT_OK

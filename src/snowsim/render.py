@@ -63,6 +63,15 @@ def read_frame(path: Path) -> dict:
         raise RenderError(str(e)) from None
 
 
+def clear_frames(dest: Path):
+    """Remove the PNG frames of an earlier render from ``dest``, so none mixes with the new ones."""
+    for p in Path(dest).glob("frame_*.png"):
+        try:
+            p.unlink()
+        except OSError as e:
+            raise RenderError(f"{p}: cannot remove the earlier render's frame ({e.strerror or e})") from None
+
+
 def scene_range(cfg: dict, T0):
     """Colour range from the scene: lowest and highest of the initial and air temperatures."""
     heat = cfg.get("heat", {})
@@ -112,6 +121,7 @@ def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, prog
         dest.mkdir(exist_ok=True)
     except OSError as e:
         raise RenderError(f"{dest}: cannot create the folder ({e})") from None
+    clear_frames(dest)
     dpi = 100
     series = {"time": [], "T_snow": [], "T_object": [], "dQ_snow": [], "dQ_object": []}
     pngs = []
