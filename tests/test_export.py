@@ -286,3 +286,55 @@ def test_render_auto_falls_back_to_matplotlib_without_blender(run, tmp_path, mon
     assert "rendering the particles with matplotlib" in err and "(matplotlib)" in out
     code, _, err = _cli(["render", str(r), "--no-video", "--engine", "blender", "--quiet"])
     assert code == 2 and "Blender not found" in err and err.count("\n") == 1
+
+
+def test_run_with_export_equals_an_export_afterwards(run, tmp_path):
+    """`snowsim run --export vtk,ply,usd --surface` (the frames handed to a background exporter as
+    they are written) gives the same files' contents as `snowsim export` of the finished run."""
+    from pxr import Usd, UsdGeom
+
+    p = tmp_path / "scene.toml"
+    p.write_text((run / "scene.resolved.toml").read_text())
+    live = tmp_path / "live"
+    code, _, err = _cli(["run", str(p), "--out", str(live), "--quiet", "--export", "vtk,ply,usd", "--surface"])
+    assert code == 0, err
+    names = sorted(q.name for q in (live / "export" / "vtk").iterdir())
+    assert names == sorted(q.name for q in (run / "export" / "vtk").iterdir())
+    for name in names:
+        a, b = meshio.read(live / "export" / "vtk" / name), meshio.read(run / "export" / "vtk" / name)
+        # splashsurf's vertex order depends on its thread count (one thread in the background
+        # exporter): compare surfaces as sets of vertices with their values
+        order = [np.lexsort(m.points.T) if name.startswith("surface") else slice(None) for m in (a, b)]
+        np.testing.assert_array_equal(a.points[order[0]], b.points[order[1]], err_msg=name)
+        for key in b.point_data:
+            np.testing.assert_array_equal(a.point_data[key][order[0]], b.point_data[key][order[1]],
+                                          err_msg=f"{name} {key}")
+    assert ET.parse(live / "export" / "run.pvd").getroot().findall("./Collection/DataSet") != []
+    sa, sb = (Usd.Stage.Open(str(d / "export" / "run.usdc")) for d in (live, run))
+    pa, pb = (UsdGeom.Points(s.GetPrimAtPath("/World/Snow")).GetPointsAttr() for s in (sa, sb))
+    assert pa.GetTimeSamples() == pb.GetTimeSamples()
+    for tc in pb.GetTimeSamples():
+        np.testing.assert_array_equal(np.array(pa.Get(tc)), np.array(pb.Get(tc)))
+
+
+def test_follow_after_a_resume_exports_the_earlier_frames_too(run, tmp_path):
+    """The exporter of a resumed run is first handed frame 3: it exports 0-2 from disk first."""
+    import shutil
+
+    from snowsim.export import follow_run
+
+    r = tmp_path / "run"
+    shutil.copytree(run, r, ignore=shutil.ignore_patterns("export"))
+    done = follow_run(r, ["vtk"], numbers=["3\n", "4\n", "5\n"])
+    assert done["frames"] == 6
+    assert len(ET.parse(r / "export" / "run.pvd").getroot().findall("./Collection/DataSet")) == 6 * 2
+
+
+def test_run_export_bad_arguments(tmp_path):
+    p = tmp_path / "scene.toml"
+    p.write_text(tomli_w.dumps(BASE))
+    code, _, err = _cli(["run", str(p), "--out", str(tmp_path / "o"), "--quiet", "--export", "fbx"])
+    assert code == 2 and "--export: unknown format 'fbx'" in err
+    code, _, err = _cli(["run", str(p), "--out", str(tmp_path / "o"), "--quiet", "--surface"])
+    assert code == 2 and "--surface goes with --export" in err
+    assert not (tmp_path / "o").exists()

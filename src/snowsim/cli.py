@@ -53,6 +53,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="continue the run in --out from its checkpoint (with a longer --duration: extend it)")
     r.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
                    help="write --out/checkpoint.npz every N frames and at every stop (default 10; 0: none)")
+    r.add_argument("--export", metavar="FORMATS",
+                   help="also export each frame as it is written (vtk, ply, usd; comma-separated) to --out/export, "
+                        "in a background process at low priority (as `snowsim export`)")
+    r.add_argument("--surface", action="store_true", help="with --export: the snow surface too")
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.add_argument("--threads", type=int, help="Numba threads (default: all cores; env SNOWSIM_THREADS)")
     r.add_argument("--threading-layer", choices=("workqueue", "omp", "tbb"),
@@ -87,6 +91,9 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--surface-option", action="append", default=[], metavar="KEY=VALUE",
                     help="surface reconstruction setting (smoothing_length, cube_size, iso_threshold, "
                          "smoothing_iterations, min_triangles; see docs/output-format.md); repeatable")
+    ex.add_argument("--follow", action="store_true",
+                    help="export the frames whose numbers arrive on stdin, one per line, until its end "
+                         "(what `snowsim run --export` does)")
     ex.add_argument("--quiet", action="store_true", help="no progress display")
 
     sub.add_parser("scenes", help="list the built-in scenes")
@@ -159,10 +166,25 @@ def _cmd_run(args) -> int:
         print(f"snowsim: {scene.name}: {scene.particle_count()} particles -> {args.out}", file=sys.stderr)
     if args.checkpoint_every < 0:
         return _error(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}", EXIT_INPUT)
+    follower = None
+    if args.export:
+        from .export import ExportError, check_available, parse_formats
+
+        try:
+            formats = parse_formats(args.export)
+            check_available(formats, args.surface)
+        except ExportError as e:
+            return _error(str(e).replace("--format", "--export"), EXIT_INPUT)
+        follower = _Follower(args.out, formats, args.surface, args.quiet)
+    elif args.surface:
+        return _error("--surface goes with --export (e.g. --export usd --surface)", EXIT_INPUT)
     sim = Simulation(scene)
     try:
         summary = sim.run(out=args.out, progress=not args.quiet, overwrite=args.overwrite,
-                          checkpoint_every=args.checkpoint_every, resume=args.resume)
+                          checkpoint_every=args.checkpoint_every, resume=args.resume,
+                          on_frame=follower.send if follower else None)
+        if follower:
+            follower.finish()
     except CheckpointError as e:
         return _error(str(e), EXIT_INPUT)
     except OutputWriteError as e:
@@ -170,6 +192,8 @@ def _cmd_run(args) -> int:
     except OutputError as e:
         return _error(str(e), EXIT_INPUT)
     except SimulationError as e:
+        if follower:
+            follower.finish()  # the frames before the failure are worth having
         return _error(f"{e}\n  frames written so far and summary.json are in {args.out}", EXIT_UNSTABLE)
     except KeyboardInterrupt as e:
         from .runner import Terminated
@@ -177,6 +201,9 @@ def _cmd_run(args) -> int:
         if isinstance(e, Terminated):
             return _error(f"{e}; frames written so far and summary.json are in {args.out}", EXIT_TERMINATED)
         return _error(f"interrupted; frames written so far and summary.json are in {args.out}", EXIT_INTERRUPTED)
+    finally:
+        if follower:
+            follower.stop()  # after a stop: the exporter closes its files with what it has (no-op after finish)
     for key, label, hint in (
             ("viscosity_solver", "implicit viscosity",
              "raise snow.viscosity.max_iterations or lower simulation.dt_max"),
@@ -196,6 +223,67 @@ def _cmd_run(args) -> int:
                   f"footprint {100 * final['footprint_depth']:.1f} cm deep, "
                   f"{1e6 * final['footprint_volume']:.0f} cm³", file=sys.stderr)
     return EXIT_OK
+
+
+class _Follower:
+    """The background ``snowsim export --follow`` process of ``snowsim run --export``: started at
+    the first frame (after --overwrite has cleared the folder), fed each frame's number, at the
+    lowest CPU priority and one surface thread so that the run keeps the cores.  Its messages go
+    to ``OUT/export/export.log``; if it fails the run goes on and says so at the end."""
+
+    def __init__(self, out: str, formats: list[str], surface: bool, quiet: bool):
+        self.out, self.formats, self.surface, self.quiet = Path(out), formats, surface, quiet
+        self.proc, self.failed, self.sent = None, False, 0
+
+    def _start(self):
+        import os
+        import subprocess
+
+        (self.out / "export").mkdir(parents=True, exist_ok=True)
+        self.log = open(self.out / "export" / "export.log", "w", encoding="utf-8")  # noqa: SIM115
+        cmd = [sys.executable, "-m", "snowsim", "export", str(self.out), "--follow", "--quiet",
+               "--format", ",".join(self.formats)] + (["--surface"] if self.surface else [])
+        env = dict(os.environ, RAYON_NUM_THREADS="1", SNOWSIM_THREADS="1")
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=self.log, stderr=subprocess.STDOUT,
+                                     text=True, env=env, preexec_fn=lambda: os.nice(19))
+
+    def send(self, k: int):
+        if self.failed:
+            return
+        if self.proc is None:
+            self._start()
+        try:
+            self.proc.stdin.write(f"{k}\n")
+            self.proc.stdin.flush()
+            self.sent += 1
+        except (BrokenPipeError, OSError):
+            self.failed = True
+
+    def finish(self):
+        """End of the run: let the exporter finish every frame sent (it may be behind)."""
+        if self.proc is None:
+            return
+        if not self.quiet and self.proc.poll() is None:
+            print(f"snowsim: finishing the export of {self.sent} frames ({', '.join(self.formats)}) ...",
+                  file=sys.stderr)
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+        code = self.proc.wait()
+        self.log.close()
+        if code != 0 or self.failed:
+            print(f"snowsim: warning: the export stopped (exit code {code}); see {self.out / 'export' / 'export.log'}",
+                  file=sys.stderr)
+        self.proc = None
+
+    def stop(self):
+        """A stop (Ctrl-C reaches the exporter too; SIGTERM here): it closes its files with what it has."""
+        import signal
+
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        self.finish()
 
 
 def _cmd_render(args) -> int:
@@ -250,7 +338,7 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from .export import ExportError, export_run
+    from .export import ExportError, export_run, follow_run
 
     options = {}
     for item in args.surface_option:
@@ -259,8 +347,11 @@ def _cmd_export(args) -> int:
             return _error(f"--surface-option must be KEY=VALUE, got {item!r}", EXIT_INPUT)
         options[key.strip()] = value.strip()
     try:
-        done = export_run(args.out, args.format, surface=args.surface, frames=args.frames,
-                          surface_options=options, progress=not args.quiet)
+        if args.follow:
+            done = follow_run(args.out, args.format, surface=args.surface, surface_options=options)
+        else:
+            done = export_run(args.out, args.format, surface=args.surface, frames=args.frames,
+                              surface_options=options, progress=not args.quiet)
     except ExportError as e:
         return _error(str(e), EXIT_INPUT)
     except OSError as e:

@@ -90,7 +90,7 @@ def _atomic_write_bytes(path: Path, data: bytes):
 class RunWriter:
     """Writes ``DIR/scene.resolved.toml``, ``DIR/frames/frame_NNNNN.npz``, ``DIR/summary.json``."""
 
-    RUN_FILES = ("frames", "render", "metrics.csv", "summary.json", checkpoint.NAME)
+    RUN_FILES = ("frames", "render", "export", "metrics.csv", "summary.json", checkpoint.NAME)
     """What a run (and ``snowsim render``) writes into its folder: removed whole by ``overwrite``."""
 
     def __init__(self, out: str | os.PathLike, sim, overwrite: bool = False, resume: bool = False):

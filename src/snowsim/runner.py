@@ -66,12 +66,14 @@ def _kernels_cached() -> bool:
 
 def run(sim, out: str | None = None, progress: bool = True, duration: float | None = None,
         fps: float | None = None, overwrite: bool = False, checkpoint_every: int = 10,
-        resume: bool = False) -> dict:
+        resume: bool = False, on_frame=None) -> dict:
     """Run ``sim`` to ``duration`` (default: the scene's) writing frames to ``out`` (if given).
 
     checkpoint_every: write ``out/checkpoint.npz`` every this many frames, at the end and at every
     stop (failure: the last good frame; Ctrl-C, SIGTERM, a failed write: the last frame written);
-    0 writes none.  resume: continue the run in ``out`` from its checkpoint (``sim`` must be new,
+    0 writes none.  on_frame: called with each frame's number once its file is in place
+    (``snowsim run --export`` hands the frames to its exporting process so).  resume: continue
+    the run in ``out`` from its checkpoint (``sim`` must be new,
     built from the same scene; only the duration may differ), bit-identically to a run that was
     not interrupted at the same thread count.
 
@@ -133,6 +135,8 @@ def run(sim, out: str | None = None, progress: bool = True, duration: float | No
             writer.write_frame(k, state)
             writer.write_metrics(metrics.columns(), row)
             frames_written += 1
+            if on_frame is not None:
+                on_frame(k)
         if checkpoints:
             last["snap"] = ckpt.snapshot(sim, k, metrics)
             if k % checkpoint_every == 0:

@@ -71,61 +71,117 @@ def check_available(formats: list[str], surface: bool):
                                   "pip install 'snowsim[export]'")
 
 
+class Exporter:
+    """Exports a run folder's frames one by one (``frame``), then finishes the files (``close``).
+
+    Reads the resolved scene and rebuilds the bodies' meshes once; ExportError for anything that
+    keeps the run from being exported, before any file is written.
+    """
+
+    def __init__(self, run: str | Path, formats=("vtk",), surface: bool = False, surface_options: dict | None = None):
+        from .bodies import body_meshes
+        from .surface_splashsurf import SurfaceParams
+
+        self.run = run = Path(run)
+        self.formats = parse_formats(formats)
+        self.surface = surface
+        check_available(self.formats, surface)
+        try:
+            self.params = SurfaceParams.from_options(surface_options)
+        except ValueError as e:
+            raise ExportError(f"--surface-option: {e}") from None
+        try:
+            cfg = tomllib.loads((run / "scene.resolved.toml").read_text(encoding="utf-8"))
+            self.spacing, self.rho0 = float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"])
+            fps = float(cfg["simulation"]["fps"])
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
+            raise ExportError(f"{run}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") \
+                from None
+        try:
+            self.meshes = body_meshes(cfg)
+        except Exception as e:  # noqa: BLE001 - a moved or changed mesh file, of any kind of error
+            raise ExportError(f"{run}: cannot rebuild the bodies' meshes ({type(e).__name__}: {e})") from None
+        dest = run / "export"
+        if dest.exists() and not dest.is_dir():
+            raise ExportError(f"{dest} exists and is not a folder: move it away")
+        self.writers = _Writers(dest, self.formats, fps, self.spacing, self.meshes, surface)
+        self.count = 0
+
+    def frame(self, k: int, path: Path) -> float:
+        """Export frame ``k`` from its file; returns its time [s]."""
+        from ..output import FrameError, read_frame
+        from .bodies import place
+        from .surface_splashsurf import reconstruct
+
+        try:
+            f = read_frame(path)
+        except FrameError as e:
+            raise ExportError(str(e)) from None
+        missing = [key for key in EXPORTED if key not in f]
+        if missing:
+            raise ExportError(f"{path}: has no {', '.join(missing)} array (written by an older snowsim?)")
+        snow = f["body"] < 0
+        surf = reconstruct(f["x"][snow], f["T"][snow], self.spacing, self.rho0, self.params) if self.surface else None
+        bodies = [(m, place(m, f["body_position"][b], f["body_orientation"][b]),
+                   float(f["T"][f["body"] == b].mean())) for b, m in enumerate(self.meshes)]
+        self.writers.frame(k, f, snow, bodies, surf)
+        self.count += 1
+        return float(f["time"])
+
+    def close(self) -> list[Path]:
+        return self.writers.close()
+
+
 def export_run(run: str | Path, formats=("vtk",), surface: bool = False, frames: str | None = None,
                surface_options: dict | None = None, progress: bool = True) -> dict:
     """Export the frames of the run folder ``run``; returns {"files": [...], "frames": n, "seconds": s}."""
-    from ..output import FrameError, list_frames, read_frame
+    from ..output import FrameError, list_frames
     from ..progress import Progress
-    from .bodies import body_meshes, place
-    from .surface_splashsurf import SurfaceParams, reconstruct
 
-    run = Path(run)
-    formats = parse_formats(formats)
-    check_available(formats, surface)
     try:
-        params = SurfaceParams.from_options(surface_options)
-    except ValueError as e:
-        raise ExportError(f"--surface-option: {e}") from None
-    try:
-        paths = list_frames(run)
-        cfg = tomllib.loads((run / "scene.resolved.toml").read_text(encoding="utf-8"))
-        spacing, rho0 = float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"])
-        fps = float(cfg["simulation"]["fps"])
+        paths = list_frames(Path(run))
     except FrameError as e:
         raise ExportError(str(e)) from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
-        raise ExportError(f"{run}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") from None
     selected = parse_frames(frames, len(paths))
-    try:
-        meshes = body_meshes(cfg)
-    except Exception as e:  # noqa: BLE001 - a moved or changed mesh file, of any kind of error
-        raise ExportError(f"{run}: cannot rebuild the bodies' meshes ({type(e).__name__}: {e})") from None
-    dest = run / "export"
-    if dest.exists() and not dest.is_dir():
-        raise ExportError(f"{dest} exists and is not a folder: move it away")
-    writers = _Writers(dest, formats, fps, spacing, meshes, surface)
+    ex = Exporter(run, formats, surface, surface_options)
     bar = Progress(len(selected), enabled=progress, rate_unit="frames/s")
     t0 = time.perf_counter()
     try:
         for i, k in enumerate(selected):
-            try:
-                f = read_frame(paths[k])
-            except FrameError as e:
-                raise ExportError(str(e)) from None
-            missing = [key for key in EXPORTED if key not in f]
-            if missing:
-                raise ExportError(f"{paths[k]}: has no {', '.join(missing)} array (written by an older snowsim?)")
-            snow = f["body"] < 0
-            surf = reconstruct(f["x"][snow], f["T"][snow], spacing, rho0, params) if surface else None
-            bodies = [(m, place(m, f["body_position"][b], f["body_orientation"][b]),
-                       float(f["T"][f["body"] == b].mean())) for b, m in enumerate(meshes)]
-            writers.frame(k, f, snow, bodies, surf)
+            t = ex.frame(k, paths[k])
             el = time.perf_counter() - t0
-            bar.update(i + 1, float(f["time"]), (i + 1) / max(el, 1e-9), el)
+            bar.update(i + 1, t, (i + 1) / max(el, 1e-9), el)
     finally:
         bar.close()
-    files = writers.close()
+    files = ex.close()
     return {"files": [str(p) for p in files], "frames": len(selected), "seconds": time.perf_counter() - t0}
+
+
+def follow_run(run: str | Path, formats=("vtk",), surface: bool = False, surface_options: dict | None = None,
+               numbers=None) -> dict:
+    """Export a run's frames while it writes them: ``numbers`` yields each frame's number once its
+    file is in place (default: lines of stdin, as ``snowsim run --export`` writes them to its
+    exporting process; end of input is the end of the run).  Ctrl-C (the run's own stop reaches
+    the whole process group) finishes the files with the frames exported so far."""
+    import sys
+
+    run = Path(run)
+    ex, t0, count = None, time.perf_counter(), 0
+    try:
+        for line in (numbers if numbers is not None else sys.stdin):
+            k = int(line)
+            todo = [k]
+            if ex is None:
+                ex = Exporter(run, formats, surface, surface_options)
+                todo = [*range(k), k]  # a resumed run: its earlier frames first, so the files hold them all
+            for j in todo:
+                ex.frame(j, run / "frames" / f"frame_{j:05d}.npz")
+                count += 1
+            ex.writers.flush()
+    except KeyboardInterrupt:
+        pass
+    files = ex.close() if ex is not None else []
+    return {"files": [str(p) for p in files], "frames": count, "seconds": time.perf_counter() - t0}
 
 
 class _Writers:
@@ -174,6 +230,13 @@ class _Writers:
         if self.usd is not None:
             self.usd.frame(t, f["x"][snow], f["v"][snow], f["T"][snow], f["rho"][snow], f["body_position"],
                            f["body_orientation"], surf)
+
+    def flush(self):
+        """The .pvd of the frames so far (ParaView can open a run that is still being exported)."""
+        if "vtk" in self.formats:
+            from .vtk import write_pvd
+
+            write_pvd(self.dest / "run.pvd", self.pvd)
 
     def _add(self, path: Path, t: float, part: int):
         self.files.append(path)
