@@ -178,6 +178,22 @@ def test_surface_of_a_lattice_block():
     assert 0 < deficits[2] < deficits[1] < deficits[0] and deficits[1] < 0.06, deficits
 
 
+def test_surface_of_a_larger_block_at_the_defaults():
+    """A 24^3 block with the default settings: closed, enclosing its box within 5 % (the rounded
+    edges' share falls as 1/n: 5.3 % at 12^3, 1.7 % at 24^3)."""
+    import trimesh
+
+    from snowsim.export.surface_splashsurf import reconstruct
+
+    s, n = 0.01, 24
+    g = (np.arange(n) + 0.5) * s
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
+    surf = reconstruct(x, np.zeros(len(x), np.float32), s, 400.0)
+    m = trimesh.Trimesh(surf.vertices.astype(np.float64), surf.faces, process=False)
+    assert m.is_watertight
+    assert abs(1 - m.volume / (n * s) ** 3) < 0.05
+
+
 def test_small_blobs_are_dropped():
     """A lone grain beside the block yields a blob of few triangles that min_triangles removes."""
     from snowsim.export.surface_splashsurf import SurfaceParams, reconstruct
@@ -302,13 +318,21 @@ def test_run_with_export_equals_an_export_afterwards(run, tmp_path):
     assert names == sorted(q.name for q in (run / "export" / "vtk").iterdir())
     for name in names:
         a, b = meshio.read(live / "export" / "vtk" / name), meshio.read(run / "export" / "vtk" / name)
-        # splashsurf's vertex order depends on its thread count (one thread in the background
-        # exporter): compare surfaces as sets of vertices with their values
-        order = [np.lexsort(m.points.T) if name.startswith("surface") else slice(None) for m in (a, b)]
-        np.testing.assert_array_equal(a.points[order[0]], b.points[order[1]], err_msg=name)
+        if name.startswith("surface"):
+            # splashsurf's vertex order and the last bits of its float32 sums depend on how its threads
+            # split the work (the background exporter runs at idle priority): match each vertex to the
+            # nearest of the other surface, then compare to float32 rounding
+            from scipy.spatial import cKDTree
+
+            assert len(a.points) == len(b.points) and len(a.cells[0].data) == len(b.cells[0].data), name
+            d, j = cKDTree(b.points).query(a.points)
+            assert d.max() < 1e-5 and len(set(j)) == len(j), name
+            for key in b.point_data:
+                np.testing.assert_allclose(a.point_data[key], b.point_data[key][j], atol=1e-4, err_msg=name)
+            continue
+        np.testing.assert_array_equal(a.points, b.points, err_msg=name)
         for key in b.point_data:
-            np.testing.assert_array_equal(a.point_data[key][order[0]], b.point_data[key][order[1]],
-                                          err_msg=f"{name} {key}")
+            np.testing.assert_array_equal(a.point_data[key], b.point_data[key], err_msg=f"{name} {key}")
     assert ET.parse(live / "export" / "run.pvd").getroot().findall("./Collection/DataSet") != []
     sa, sb = (Usd.Stage.Open(str(d / "export" / "run.usdc")) for d in (live, run))
     pa, pb = (UsdGeom.Points(s.GetPrimAtPath("/World/Snow")).GetPointsAttr() for s in (sa, sb))
@@ -338,3 +362,29 @@ def test_run_export_bad_arguments(tmp_path):
     code, _, err = _cli(["run", str(p), "--out", str(tmp_path / "o"), "--quiet", "--surface"])
     assert code == 2 and "--surface goes with --export" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_surface_settings_from_the_scene_and_the_command_line():
+    """A scene's [surface] table sets the reconstruction; --surface-option goes over it."""
+    from snowsim import load_scene
+    from snowsim.export import ExportError, surface_params
+
+    cfg = load_scene("stomp", {"surface": {"cube_size": 0.5, "min_triangles": 5}}).config
+    p = surface_params(cfg, {"iso_threshold": "0.5"})
+    assert (p.cube_size, p.min_triangles, p.iso_threshold, p.smoothing_length) == (0.5, 5, 0.5, 2.0)
+    assert surface_params({}, None).cube_size == 1.0  # a run written before [surface] existed: the defaults
+    with pytest.raises(ExportError, match="iso_threshold out of range"):
+        surface_params(cfg, {"iso_threshold": "1.5"})
+
+
+def test_failed_export_leaves_nothing_partial(run, tmp_path):
+    """A corrupt frame in the middle: exit 2 naming it; export/ as it was (here: absent), no
+    export.partial/ left."""
+    import shutil
+
+    r = tmp_path / "run"
+    shutil.copytree(run, r, ignore=shutil.ignore_patterns("export"))
+    (r / "frames" / "frame_00004.npz").write_bytes(b"PK\x03\x04 not a zip")
+    code, _, err = _cli(["export", str(r), "--quiet"])
+    assert code == 2 and "frame_00004.npz" in err
+    assert not (r / "export").exists() and not (r / "export.partial").exists()

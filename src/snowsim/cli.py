@@ -225,10 +225,22 @@ def _cmd_run(args) -> int:
     return EXIT_OK
 
 
+def _idle_priority():
+    """In the exporter child: Linux's SCHED_IDLE (runs only on otherwise idle CPU time and yields at
+    once when a run thread wakes; nice 19 alone cost the stomp's run loop 25 %), else nice 19."""
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.nice(19)
+
+
 class _Follower:
     """The background ``snowsim export --follow`` process of ``snowsim run --export``: started at
-    the first frame (after --overwrite has cleared the folder), fed each frame's number, at the
-    lowest CPU priority and one surface thread so that the run keeps the cores.  Its messages go
+    the first frame (after --overwrite has cleared the folder), fed each frame's number, at idle
+    CPU priority so that the run keeps the cores (and the exporter has them all when the run
+    ends and it catches up).  Its messages go
     to ``OUT/export/export.log``; if it fails the run goes on and says so at the end."""
 
     def __init__(self, out: str, formats: list[str], surface: bool, quiet: bool):
@@ -243,9 +255,9 @@ class _Follower:
         self.log = open(self.out / "export" / "export.log", "w", encoding="utf-8")  # noqa: SIM115
         cmd = [sys.executable, "-m", "snowsim", "export", str(self.out), "--follow", "--quiet",
                "--format", ",".join(self.formats)] + (["--surface"] if self.surface else [])
-        env = dict(os.environ, RAYON_NUM_THREADS="1", SNOWSIM_THREADS="1")
+        env = dict(os.environ, SNOWSIM_THREADS="1")
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=self.log, stderr=subprocess.STDOUT,
-                                     text=True, env=env, preexec_fn=lambda: os.nice(19))
+                                     text=True, env=env, preexec_fn=_idle_priority)
 
     def send(self, k: int):
         if self.failed:

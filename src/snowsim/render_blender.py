@@ -52,6 +52,7 @@ def find_blender(explicit: str | None = None) -> list[str]:
 def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=None, samples=16,
                    width=960, height=720, progress=True, video=True) -> dict:
     """Render the run in ``out`` with Blender; returns the paths written (dict)."""
+    from .export import ExportError, surface_params
     from .export.bodies import body_meshes, place
     from .export.ply import write_ply
     from .export.surface_splashsurf import reconstruct
@@ -73,6 +74,10 @@ def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=
         fps = float(cfg["simulation"]["fps"])
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
         raise RenderError(f"{out}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") from None
+    try:
+        params = surface_params(cfg, None)
+    except ExportError as e:
+        raise RenderError(str(e)) from None
     f0 = read_frame(paths[0])
     a, b = scene_range(cfg, f0["T"])
     t_min = a if t_min is None else t_min
@@ -97,7 +102,7 @@ def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=
     for i, p in enumerate(paths):
         f = read_frame(p)
         snow = f["body"] < 0
-        surf = reconstruct(f["x"][snow], f["T"][snow], spacing, rho0)
+        surf = reconstruct(f["x"][snow], f["T"][snow], spacing, rho0, params)
         if i == 0:  # the snow where it starts, and the bodies wherever they go
             focus = [np.minimum(focus[0], f["x"][snow].min(0)), np.maximum(focus[1], f["x"][snow].max(0))]
         k = int(f["frame"]) if "frame" in f else i

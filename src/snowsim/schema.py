@@ -259,6 +259,29 @@ METRICS = Section(
     },
 )
 
+def _surface_section() -> Section:
+    from .export.surface_splashsurf import SurfaceParams
+
+    d = SurfaceParams()
+    return Section(
+        "Snow surface reconstruction of `snowsim export --surface` and `snowsim render --engine blender` (splashsurf; lengths in multiples of the particle radius r = spacing / 2; `--surface-option KEY=VALUE` overrides).",
+        {
+            # support of the colour-field kernel is twice this
+            "smoothing_length": _pos("SPH smoothing length of the colour field / r.", d.smoothing_length, "", hi=10.0),
+            # finer cells: a truer surface, more triangles, more time
+            "cube_size": _pos("Marching-cubes cell / r.", d.cube_size, "", hi=10.0),
+            # the iso level of the colour field, a fraction of the rest density
+            "iso_threshold": Field("float", d.iso_threshold, "Colour-field level of the surface (a fraction of the rest density).", "", lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+            # weighted Laplacian smoothing passes of the vertices
+            "smoothing_iterations": Field("int", d.smoothing_iterations, "Weighted Laplacian smoothing passes of the vertices.", "", lo=0, hi=1000),
+            # drops single flying grains that would render as specks
+            "min_triangles": Field("int", d.min_triangles, "Connected components of fewer triangles are removed.", "", lo=0, hi=10**9),
+        },
+    )
+
+
+SURFACE = _surface_section()
+
 SCRIPT_PHASE = Section(
     "A phase of prescribed motion: from `start` on (until the next phase) the body moves with these velocities.",
     {
@@ -354,6 +377,7 @@ SCENE = Section(
         "heat": HEAT,
         "sintering": SINTERING,
         "metrics": METRICS,
+        "surface": SURFACE,
         "regions": TableArray("Regions filled with snow ([[regions]] tables).", REGION, min_items=1),
         "bodies": TableArray("Rigid bodies ([[bodies]] tables).", BODY),
     },

@@ -10,6 +10,8 @@ Needs the ``export`` extra (meshio, usd-core, pysplashsurf); each format imports
 
 from __future__ import annotations
 
+import os
+import shutil
 import time
 import tomllib
 from pathlib import Path
@@ -75,21 +77,18 @@ class Exporter:
     """Exports a run folder's frames one by one (``frame``), then finishes the files (``close``).
 
     Reads the resolved scene and rebuilds the bodies' meshes once; ExportError for anything that
-    keeps the run from being exported, before any file is written.
+    keeps the run from being exported, before any file is written.  dest: where the files go
+    (default ``RUN/export``).
     """
 
-    def __init__(self, run: str | Path, formats=("vtk",), surface: bool = False, surface_options: dict | None = None):
+    def __init__(self, run: str | Path, formats=("vtk",), surface: bool = False, surface_options: dict | None = None,
+                 dest: Path | None = None):
         from .bodies import body_meshes
-        from .surface_splashsurf import SurfaceParams
 
         self.run = run = Path(run)
         self.formats = parse_formats(formats)
         self.surface = surface
         check_available(self.formats, surface)
-        try:
-            self.params = SurfaceParams.from_options(surface_options)
-        except ValueError as e:
-            raise ExportError(f"--surface-option: {e}") from None
         try:
             cfg = tomllib.loads((run / "scene.resolved.toml").read_text(encoding="utf-8"))
             self.spacing, self.rho0 = float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"])
@@ -97,13 +96,15 @@ class Exporter:
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
             raise ExportError(f"{run}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") \
                 from None
+        self.params = surface_params(cfg, surface_options)
         try:
             self.meshes = body_meshes(cfg)
         except Exception as e:  # noqa: BLE001 - a moved or changed mesh file, of any kind of error
             raise ExportError(f"{run}: cannot rebuild the bodies' meshes ({type(e).__name__}: {e})") from None
-        dest = run / "export"
-        if dest.exists() and not dest.is_dir():
-            raise ExportError(f"{dest} exists and is not a folder: move it away")
+        final = run / "export"
+        if final.exists() and not final.is_dir():
+            raise ExportError(f"{final} exists and is not a folder: move it away")
+        dest = final if dest is None else dest
         self.writers = _Writers(dest, self.formats, fps, self.spacing, self.meshes, surface)
         self.count = 0
 
@@ -132,6 +133,20 @@ class Exporter:
         return self.writers.close()
 
 
+def surface_params(cfg: dict, options: dict | None):
+    """The scene's ``[surface]`` settings (validated with the scene) with ``options`` over them."""
+    from .surface_splashsurf import SurfaceParams
+
+    try:
+        params = SurfaceParams.from_options(cfg.get("surface"))
+    except ValueError as e:  # a scene.resolved.toml edited by hand
+        raise ExportError(f"scene.resolved.toml: [surface]: {e}") from None
+    try:
+        return SurfaceParams.from_options({**params.__dict__, **(options or {})})
+    except ValueError as e:
+        raise ExportError(f"--surface-option: {e}") from None
+
+
 def export_run(run: str | Path, formats=("vtk",), surface: bool = False, frames: str | None = None,
                surface_options: dict | None = None, progress: bool = True) -> dict:
     """Export the frames of the run folder ``run``; returns {"files": [...], "frames": n, "seconds": s}."""
@@ -143,7 +158,10 @@ def export_run(run: str | Path, formats=("vtk",), surface: bool = False, frames:
     except FrameError as e:
         raise ExportError(str(e)) from None
     selected = parse_frames(frames, len(paths))
-    ex = Exporter(run, formats, surface, surface_options)
+    run = Path(run)
+    partial = run / "export.partial"
+    shutil.rmtree(partial, ignore_errors=True)
+    ex = Exporter(run, formats, surface, surface_options, dest=partial)
     bar = Progress(len(selected), enabled=progress, rate_unit="frames/s")
     t0 = time.perf_counter()
     try:
@@ -151,10 +169,29 @@ def export_run(run: str | Path, formats=("vtk",), surface: bool = False, frames:
             t = ex.frame(k, paths[k])
             el = time.perf_counter() - t0
             bar.update(i + 1, t, (i + 1) / max(el, 1e-9), el)
+        ex.close()
+        files = _move_into_place(partial, run / "export")
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)  # nothing partial is left behind
+        raise
     finally:
         bar.close()
-    files = ex.close()
     return {"files": [str(p) for p in files], "frames": len(selected), "seconds": time.perf_counter() - t0}
+
+
+def _move_into_place(partial: Path, dest: Path) -> list[Path]:
+    """Move a finished export from ``partial`` into ``dest``: each format folder (vtk/, ply/)
+    replaces the one there (no stale frame of an earlier export stays), each file the file."""
+    dest.mkdir(exist_ok=True)
+    moved = []
+    for item in sorted(partial.iterdir()):
+        target = dest / item.name
+        if item.is_dir():
+            shutil.rmtree(target, ignore_errors=True)
+        os.replace(item, target)
+        moved += sorted(target.iterdir()) if target.is_dir() else [target]
+    partial.rmdir()
+    return moved
 
 
 def follow_run(run: str | Path, formats=("vtk",), surface: bool = False, surface_options: dict | None = None,

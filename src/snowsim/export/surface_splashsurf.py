@@ -9,9 +9,10 @@ interpolation of the temperature to the vertices, then drops components of fewer
 
 Parameters are derived from the particle spacing s: the particle radius is s/2 (so that
 splashsurf's particle volume (2r)^3 is the lattice's s^3), the smoothing length 2 r = s (the
-kernel support 2 s is the simulation's h at smoothing_ratio 2), the marching-cubes cell 0.75 r
-(a 12^3 lattice block: enclosed volume 5.5 % below (12 s)^3 from its rounded edges, 3.3 % at
-0.5 r in 2.5x the time, 10 % at 1.0 r).
+kernel support 2 s is the simulation's h at smoothing_ratio 2), the marching-cubes cell r, 10
+smoothing passes: 0.10 s a frame for the stomp's 4,091 snow particles on the 2-core machine
+(0.13 s at 0.75 r and 25 passes; docs/performance.md).  A lattice block's surface encloses
+5.3 % less than its box at 12^3 and 1.7 % at 24^3 (its edges round over about a spacing).
 """
 
 from __future__ import annotations
@@ -32,9 +33,9 @@ class SurfaceParams:
     """
 
     smoothing_length: float = 2.0
-    cube_size: float = 0.75
+    cube_size: float = 1.0
     iso_threshold: float = 0.6
-    smoothing_iterations: int = 25
+    smoothing_iterations: int = 10
     min_triangles: int = 40
 
     @classmethod
@@ -73,16 +74,19 @@ def reconstruct(x: np.ndarray, T: np.ndarray, spacing: float, rest_density: floa
     """Surface of the particles at ``x`` [m] (n, 3) carrying temperatures ``T`` (n,) [°C]."""
     import pysplashsurf
 
-    x = np.ascontiguousarray(x, dtype=np.float64)
+    # float32 frames stay float32: splashsurf's float32 path is 1.5x faster (1 M particles: 4.1 s
+    # against 6.1 s on 2 cores); the attribute must have the positions' type
+    real = np.float32 if np.asarray(x).dtype == np.float32 else np.float64
+    x = np.ascontiguousarray(x, dtype=real)
     if len(x) == 0:
         return _empty()
     r = 0.5 * spacing
     result = pysplashsurf.reconstruction_pipeline(
-        x, attributes_to_interpolate={"T": np.ascontiguousarray(T, dtype=np.float64)}, particle_radius=r,
+        x, attributes_to_interpolate={"T": np.ascontiguousarray(T, dtype=real)}, particle_radius=r,
         rest_density=rest_density, smoothing_length=params.smoothing_length, cube_size=params.cube_size,
         iso_surface_threshold=params.iso_threshold, multi_threading=threads, mesh_cleanup=True,
         decimate_barnacles=True, mesh_smoothing_weights=True, mesh_smoothing_iters=params.smoothing_iterations,
-        normals_smoothing_iters=10, compute_normals=True, subdomain_grid=True)
+        normals_smoothing_iters=5, compute_normals=True, subdomain_grid=True)
     mesh_data = result[0] if isinstance(result, tuple) else result
     mesh = mesh_data.mesh
     v = np.asarray(mesh.vertices, dtype=np.float32)
