@@ -21,6 +21,15 @@ BASE = {
 }
 
 
+def read_frames(run):
+    """Every frame of a run folder as a dict of arrays, in frame order."""
+    out = []
+    for f in sorted((run / "frames").glob("frame_*.npz")):
+        with np.load(f) as z:
+            out.append({k: z[k] for k in z.files})
+    return out
+
+
 def deep_merge(base, over):
     out = copy.deepcopy(base)
     for k, v in over.items():

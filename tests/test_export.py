@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import tomli_w
 from helpers import BASE, deep_merge
+from helpers import read_frames as frames
 
 from snowsim.cli import main
 
@@ -42,14 +43,6 @@ def run(tmp_path_factory):
     assert code == 0, err
     assert "6 frames" in out
     return d / "run"
-
-
-def frames(run):
-    out = []
-    for f in sorted((run / "frames").glob("frame_*.npz")):
-        with np.load(f) as z:
-            out.append({k: z[k] for k in z.files})
-    return out
 
 
 def test_vtu_particles_equal_the_frames(run):

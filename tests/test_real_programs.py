@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import tomli_w
 from helpers import BASE, deep_merge
+from helpers import read_frames as frames
 
 from snowsim.cli import main
 
@@ -33,14 +34,6 @@ def run(tmp_path_factory):
     p.write_text(tomli_w.dumps(deep_merge(BASE, {"simulation": {"duration": 0.1, "fps": 40}, "bodies": [BODY]})))
     assert main(["run", str(p), "--out", str(d / "run"), "--quiet", "--export", "vtk,ply,usd", "--surface"]) == 0
     return d / "run"
-
-
-def frames(run):
-    out = []
-    for f in sorted((run / "frames").glob("frame_*.npz")):
-        with np.load(f) as z:
-            out.append({k: z[k] for k in z.files})
-    return out
 
 
 def _report(cmd, timeout=300):
