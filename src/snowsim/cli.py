@@ -240,8 +240,8 @@ class _Follower:
     """The background ``snowsim export --follow`` process of ``snowsim run --export``: started at
     the first frame (after --overwrite has cleared the folder), fed each frame's number, at idle
     CPU priority so that the run keeps the cores (and the exporter has them all when the run
-    ends and it catches up).  Its messages go
-    to ``OUT/export/export.log``; if it fails the run goes on and says so at the end."""
+    ends and it catches up).  Its messages go to ``OUT/export/export.log``; if it fails the run
+    goes on and says so at the end."""
 
     def __init__(self, out: str, formats: list[str], surface: bool, quiet: bool):
         self.out, self.formats, self.surface, self.quiet = Path(out), formats, surface, quiet
@@ -299,8 +299,6 @@ class _Follower:
 
 
 def _cmd_render(args) -> int:
-    import importlib.util
-
     if args.every < 1:
         return _error("--every must be >= 1", EXIT_INPUT)
     if args.samples < 1:
@@ -311,13 +309,16 @@ def _cmd_render(args) -> int:
     except ImportError as e:  # pragma: no cover - depends on the installation
         return _error(f"rendering needs matplotlib, imageio and imageio-ffmpeg ({e}): pip install -e '.[render]'",
                       EXIT_INPUT)
+    from .export import ExportError, check_available
+
     if engine == "auto":
         from .render_blender import find_blender
 
         try:
             find_blender(args.blender)
-            engine = "blender" if importlib.util.find_spec("pysplashsurf") else "matplotlib"
-        except RenderError:
+            check_available([], surface=True)
+            engine = "blender"
+        except (RenderError, ExportError):
             engine = "matplotlib"
         if engine == "matplotlib" and not args.quiet:
             print("snowsim: rendering the particles with matplotlib (Blender or pysplashsurf not found; "
@@ -326,7 +327,9 @@ def _cmd_render(args) -> int:
         if engine == "blender":
             from .render_blender import render_blender
 
-            if importlib.util.find_spec("pysplashsurf") is None:
+            try:
+                check_available([], surface=True)  # the surface: pysplashsurf
+            except ExportError:
                 return _error("--engine blender renders the snow surface, which needs pysplashsurf: "
                               "pip install -e '.[export]'", EXIT_INPUT)
             written = render_blender(args.out, args.tmin, args.tmax, every=args.every, colour=args.color,

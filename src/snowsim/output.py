@@ -39,6 +39,22 @@ def list_frames(out: Path) -> list[Path]:
     return frames
 
 
+def read_run_scene(out: Path) -> dict:
+    """The resolved scene of a run folder (``scene.resolved.toml``) as nested dicts, with the keys
+    every reader of a run uses checked (domain corners, snow spacing and density, fps); FrameError
+    naming the file otherwise."""
+    import tomllib
+
+    path = Path(out) / "scene.resolved.toml"
+    try:
+        cfg = tomllib.loads(path.read_text(encoding="utf-8"))
+        [float(c) for c in cfg["domain"]["min"] + cfg["domain"]["max"]]
+        float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"]), float(cfg["simulation"]["fps"])
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
+        raise FrameError(f"{path}: cannot read the run's scene ({type(e).__name__}: {e})") from None
+    return cfg
+
+
 def read_frame(path: Path) -> dict:
     """The arrays of one frame file (name -> array); FrameError for a truncated or foreign file."""
     import zipfile

@@ -12,7 +12,6 @@ only.  Output goes to ``OUT/render/``.
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +62,43 @@ def read_frame(path: Path) -> dict:
         raise RenderError(str(e)) from None
 
 
+def read_run_scene(out: Path) -> dict:
+    """The run's resolved scene; RenderError when it cannot be read."""
+    from .output import FrameError, read_run_scene
+
+    try:
+        return read_run_scene(out)
+    except FrameError as e:
+        raise RenderError(str(e)) from None
+
+
+def colour_range(cfg: dict, T0, t_min=None, t_max=None) -> tuple[float, float]:
+    """The temperature range [°C] of the colour map: --tmin / --tmax where given (finite), else the
+    scene's (``scene_range``); RenderError for a non-finite or empty range."""
+    for name, value in (("--tmin", t_min), ("--tmax", t_max)):
+        if value is not None and not math.isfinite(value):
+            raise RenderError(f"{name} must be a finite temperature [°C], got {value!r}")
+    a, b = scene_range(cfg, T0)
+    t_min = a if t_min is None else t_min
+    t_max = b if t_max is None else t_max
+    if not t_min < t_max:
+        raise RenderError(f"--tmin ({t_min:g} °C) must be below --tmax ({t_max:g} °C)")
+    return t_min, t_max
+
+
+def render_folder(out: Path) -> Path:
+    """``out/render``, created, without the PNG frames of an earlier render; RenderError if unusable."""
+    dest = Path(out) / "render"
+    if dest.exists() and not dest.is_dir():
+        raise RenderError(f"{dest} exists and is not a folder: move it away (the PNGs are written there)")
+    try:
+        dest.mkdir(exist_ok=True)
+    except OSError as e:
+        raise RenderError(f"{dest}: cannot create the folder ({e})") from None
+    clear_frames(dest)
+    return dest
+
+
 def clear_frames(dest: Path):
     """Remove the PNG frames of an earlier render from ``dest``, so none mixes with the new ones."""
     for p in Path(dest).glob("frame_*.png"):
@@ -91,37 +127,19 @@ def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, prog
     from .progress import Progress
 
     out = Path(out)
-    for name, value in (("--tmin", t_min), ("--tmax", t_max)):
-        if value is not None and not math.isfinite(value):
-            raise RenderError(f"{name} must be a finite temperature [°C], got {value!r}")
     frames = list_frames(out)[::max(1, every)]
-    try:
-        cfg = tomllib.loads((out / "scene.resolved.toml").read_text(encoding="utf-8"))
-        lo = np.asarray(cfg["domain"]["min"], dtype=float)
-        hi = np.asarray(cfg["domain"]["max"], dtype=float)
-        spacing = float(cfg["snow"]["spacing"])
-        fps = float(cfg["simulation"]["fps"])
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
-        raise RenderError(f"{out}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") from None
+    cfg = read_run_scene(out)
+    lo = np.asarray(cfg["domain"]["min"], dtype=float)
+    hi = np.asarray(cfg["domain"]["max"], dtype=float)
+    spacing, fps = float(cfg["snow"]["spacing"]), float(cfg["simulation"]["fps"])
     f0 = read_frame(frames[0])
     T0 = f0["T"] if "T" in f0 else np.zeros(len(f0["x"]))
-    a, b = scene_range(cfg, T0)
-    t_min = a if t_min is None else t_min
-    t_max = b if t_max is None else t_max
-    if not t_min < t_max:
-        raise RenderError(f"--tmin ({t_min:g} °C) must be below --tmax ({t_max:g} °C)")
+    t_min, t_max = colour_range(cfg, T0, t_min, t_max)
     right, up, toward = _camera(lo, hi)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     cu, cv = corners @ right, corners @ up
     pad = 0.05 * max(np.ptp(cu), np.ptp(cv))
-    dest = out / "render"
-    if dest.exists() and not dest.is_dir():
-        raise RenderError(f"{dest} exists and is not a folder: move it away (the PNGs are written there)")
-    try:
-        dest.mkdir(exist_ok=True)
-    except OSError as e:
-        raise RenderError(f"{dest}: cannot create the folder ({e})") from None
-    clear_frames(dest)
+    dest = render_folder(out)
     dpi = 100
     series = {"time": [], "T_snow": [], "T_object": [], "dQ_snow": [], "dQ_object": []}
     pngs = []
@@ -242,14 +260,16 @@ def read_metrics(path: Path) -> dict:
     missing = [k for k in METRICS_COLUMNS if k not in head]
     if missing:
         raise RenderError(f"{path}: not a snowsim metrics file (no column {', '.join(missing)})")
+    values = []
     for line, r in enumerate(body, start=2):
         if len(r) != len(head):
             raise RenderError(f"{path}: line {line} has {len(r)} values, the header {len(head)}")
         try:
-            [float(c) for c in r]
+            values.append([float(c) for c in r])
         except ValueError:
             raise RenderError(f"{path}: line {line} holds a value that is not a number: {r!r}") from None
-    return {name: np.array([float(r[k]) for r in body]) for k, name in enumerate(head)}
+    columns = np.array(values).reshape(len(values), len(head)).T
+    return dict(zip(head, columns, strict=True))
 
 
 METRICS_COLUMNS = ("time", "scattered_mass", "footprint_depth", "footprint_volume", "T_snow_min", "T_snow_mean",

@@ -19,12 +19,19 @@ import shutil
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from .render import RenderError, clear_frames, list_frames, read_frame, scene_range, temperature_colours
+from .render import (
+    RenderError,
+    colour_range,
+    list_frames,
+    read_frame,
+    read_run_scene,
+    render_folder,
+    temperature_colours,
+)
 
 
 def find_blender(explicit: str | None = None) -> list[str]:
@@ -52,44 +59,29 @@ def find_blender(explicit: str | None = None) -> list[str]:
 def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=None, samples=16,
                    width=960, height=720, progress=True, video=True) -> dict:
     """Render the run in ``out`` with Blender; returns the paths written (dict)."""
-    from .export import ExportError, surface_params
-    from .export.bodies import body_meshes, place
+    from .export import ExportError, frame_geometry, read_export_frame, surface_params
+    from .export.bodies import body_meshes
     from .export.ply import write_ply
-    from .export.surface_splashsurf import reconstruct
     from .progress import Progress
     from .render import _video
 
     if colour not in ("snow", "temperature"):
         raise RenderError(f"--color must be 'snow' or 'temperature', got {colour!r}")
-    for name, value in (("--tmin", t_min), ("--tmax", t_max)):
-        if value is not None and not np.isfinite(value):
-            raise RenderError(f"{name} must be a finite temperature [°C], got {value!r}")
     command = find_blender(blender)
     out = Path(out)
     paths = list_frames(out)[::max(1, every)]
-    try:
-        cfg = tomllib.loads((out / "scene.resolved.toml").read_text(encoding="utf-8"))
-        lo, hi = cfg["domain"]["min"], cfg["domain"]["max"]
-        spacing, rho0 = float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"])
-        fps = float(cfg["simulation"]["fps"])
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
-        raise RenderError(f"{out}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") from None
+    cfg = read_run_scene(out)
+    lo, hi = cfg["domain"]["min"], cfg["domain"]["max"]
+    spacing, rho0 = float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"])
+    fps = float(cfg["simulation"]["fps"])
     try:
         params = surface_params(cfg, None)
     except ExportError as e:
         raise RenderError(str(e)) from None
-    f0 = read_frame(paths[0])
-    a, b = scene_range(cfg, f0["T"])
-    t_min = a if t_min is None else t_min
-    t_max = b if t_max is None else t_max
-    if not t_min < t_max:
-        raise RenderError(f"--tmin ({t_min:g} °C) must be below --tmax ({t_max:g} °C)")
-    dest = out / "render"
-    if dest.exists() and not dest.is_dir():
-        raise RenderError(f"{dest} exists and is not a folder: move it away (the PNGs are written there)")
+    t_min, t_max = colour_range(cfg, read_frame(paths[0])["T"], t_min, t_max)
+    dest = render_folder(out)
     work = dest / "blender"
-    work.mkdir(parents=True, exist_ok=True)
-    clear_frames(dest)
+    work.mkdir(exist_ok=True)
     meshes = body_meshes(cfg)
 
     def rgb(T):
@@ -100,20 +92,20 @@ def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=
     t0 = time.perf_counter()
     frames, focus = [], [np.full(3, np.inf), np.full(3, -np.inf)]
     for i, p in enumerate(paths):
-        f = read_frame(p)
-        snow = f["body"] < 0
-        surf = reconstruct(f["x"][snow], f["T"][snow], spacing, rho0, params)
+        try:
+            f = read_export_frame(p)
+        except ExportError as e:
+            raise RenderError(str(e)) from None
+        snow, surf, bodies = frame_geometry(f, meshes, spacing, rho0, params)
         if i == 0:  # the snow where it starts, and the bodies wherever they go
             focus = [np.minimum(focus[0], f["x"][snow].min(0)), np.maximum(focus[1], f["x"][snow].max(0))]
         k = int(f["frame"]) if "frame" in f else i
         items = [{"path": str(write_ply(work / f"surface_{k:05d}.ply", surf.vertices,
                                         {"normal": surf.normals, **rgb(surf.T)}, surf.faces)), "kind": "snow"}]
-        for bi, m in enumerate(meshes):
-            verts = place(m, f["body_position"][bi], f["body_orientation"][bi])
+        for bi, (m, verts, temp) in enumerate(bodies):
             focus = [np.minimum(focus[0], verts.min(0)), np.maximum(focus[1], verts.max(0))]
-            temp = np.full(len(verts), float(f["T"][f["body"] == bi].mean()))
-            items.append({"path": str(write_ply(work / f"body_{bi}_{k:05d}.ply", verts, rgb(temp), m.faces)),
-                          "kind": "body"})
+            items.append({"path": str(write_ply(work / f"body_{bi}_{k:05d}.ply", verts,
+                                                rgb(np.full(len(verts), temp)), m.faces)), "kind": "body"})
         frames.append({"meshes": items, "png": str((dest / f"frame_{i:05d}.png").resolve())})
         el = time.perf_counter() - t0
         bar.update(i + 1, float(f["time"]), (i + 1) / max(el, 1e-9), el)

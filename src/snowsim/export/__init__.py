@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import shutil
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -89,13 +88,14 @@ class Exporter:
         self.formats = parse_formats(formats)
         self.surface = surface
         check_available(self.formats, surface)
+        from ..output import FrameError, read_run_scene
+
         try:
-            cfg = tomllib.loads((run / "scene.resolved.toml").read_text(encoding="utf-8"))
-            self.spacing, self.rho0 = float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"])
-            fps = float(cfg["simulation"]["fps"])
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as e:
-            raise ExportError(f"{run}/scene.resolved.toml: cannot read the run's scene ({type(e).__name__}: {e})") \
-                from None
+            cfg = read_run_scene(run)
+        except FrameError as e:
+            raise ExportError(str(e)) from None
+        self.spacing, self.rho0 = float(cfg["snow"]["spacing"]), float(cfg["snow"]["density"])
+        fps = float(cfg["simulation"]["fps"])
         self.params = surface_params(cfg, surface_options)
         try:
             self.meshes = body_meshes(cfg)
@@ -110,27 +110,42 @@ class Exporter:
 
     def frame(self, k: int, path: Path) -> float:
         """Export frame ``k`` from its file; returns its time [s]."""
-        from ..output import FrameError, read_frame
-        from .bodies import place
-        from .surface_splashsurf import reconstruct
-
-        try:
-            f = read_frame(path)
-        except FrameError as e:
-            raise ExportError(str(e)) from None
-        missing = [key for key in EXPORTED if key not in f]
-        if missing:
-            raise ExportError(f"{path}: has no {', '.join(missing)} array (written by an older snowsim?)")
-        snow = f["body"] < 0
-        surf = reconstruct(f["x"][snow], f["T"][snow], self.spacing, self.rho0, self.params) if self.surface else None
-        bodies = [(m, place(m, f["body_position"][b], f["body_orientation"][b]),
-                   float(f["T"][f["body"] == b].mean())) for b, m in enumerate(self.meshes)]
+        f = read_export_frame(path)
+        snow, surf, bodies = frame_geometry(f, self.meshes, self.spacing, self.rho0,
+                                            self.params if self.surface else None)
         self.writers.frame(k, f, snow, bodies, surf)
         self.count += 1
         return float(f["time"])
 
     def close(self) -> list[Path]:
         return self.writers.close()
+
+
+def read_export_frame(path: Path) -> dict:
+    """A frame's arrays, with every array an export reads (:data:`EXPORTED`); ExportError otherwise."""
+    from ..output import FrameError, read_frame
+
+    try:
+        f = read_frame(path)
+    except FrameError as e:
+        raise ExportError(str(e)) from None
+    missing = [key for key in EXPORTED if key not in f]
+    if missing:
+        raise ExportError(f"{path}: has no {', '.join(missing)} array (written by an older snowsim?)")
+    return f
+
+
+def frame_geometry(f: dict, meshes, spacing: float, rho0: float, params=None):
+    """What a frame shows: (snow mask (n,), the snow surface or None when ``params`` is None,
+    [(body mesh, its world vertices [m] (nv, 3), the mean temperature of its particles [°C])])."""
+    from .bodies import place
+    from .surface_splashsurf import reconstruct
+
+    snow = f["body"] < 0
+    surf = reconstruct(f["x"][snow], f["T"][snow], spacing, rho0, params) if params is not None else None
+    bodies = [(m, place(m, f["body_position"][b], f["body_orientation"][b]), float(f["T"][f["body"] == b].mean()))
+              for b, m in enumerate(meshes)]
+    return snow, surf, bodies
 
 
 def surface_params(cfg: dict, options: dict | None):
