@@ -64,10 +64,6 @@ class Scene:
         return (sum(len(region_points(r, s)) for r in self.config["regions"])
                 + sum(len(body_points(b, s)) for b in self.config["bodies"]))
 
-    def memory_estimate(self) -> float:
-        """Approximate peak memory of a run [bytes] (see :data:`BYTES_PER_PARTICLE`)."""
-        return memory_estimate(self.config, self.particle_count())
-
 
 # --------------------------------------------------------------------------
 # Built-in scenes
@@ -464,7 +460,8 @@ def _check_bodies(cfg: dict, file: str, snow_points: list, snow_total: int):
     lo, hi = np.asarray(cfg["domain"]["min"]), np.asarray(cfg["domain"]["max"])
     eps = 1e-9 * max(1.0, float(np.abs(np.concatenate([lo, hi])).max()))
     seen: dict[str, int] = {}
-    total, placed = snow_total, []
+    total = snow_total
+    trees = [("the snow", cKDTree(p)) for p in snow_points]  # and each body placed, as it is
     for i, b in enumerate(cfg["bodies"]):
         name = f"bodies[{i}]"
         b.setdefault("name", f"body_{i}" if i else "body")
@@ -495,15 +492,15 @@ def _check_bodies(cfg: dict, file: str, snow_points: list, snow_total: int):
                              f"{lo.tolist()}..{hi.tolist()} (its particles span {np.round(wlo, 6).tolist()}.."
                              f"{np.round(whi, 6).tolist()} m): "
                              "move it or enlarge the domain")
-        for what, pts in [("the snow", p) for p in snow_points] + [(f"bodies[{j}]", p) for j, p in placed]:
-            d, k = cKDTree(pts).query(world, distance_upper_bound=OVERLAP_FRACTION * spacing)
+        for what, tree in trees:
+            d, _ = tree.query(world, distance_upper_bound=OVERLAP_FRACTION * spacing)
             hit = np.isfinite(d)
             if hit.any():
                 where = np.round(world[np.argmax(hit)], 6).tolist()
                 raise SceneError(file, f"{name}.position", f"the body overlaps {what}: {int(hit.sum())} of its "
                                  f"{len(world)} particles lie within {OVERLAP_FRACTION:g} spacings of its particles "
                                  f"(e.g. at {where} m); place it clear of it")
-        placed.append((i, world))
+        trees.append((name, cKDTree(world)))
     _check_memory(cfg, file, total)
 
 
