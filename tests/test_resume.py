@@ -105,10 +105,10 @@ def test_interrupted_checkpoint_write_then_resume(reference, tmp_path, monkeypat
     """Ctrl-C while the checkpoint of frame 4 is being written (inside its write, before the rename):
     the temporary file is removed, the checkpoint on disk stays a complete one (frame 3's, then the
     stop's own save of frame 4), and a resume completes the run identically."""
-    from snowsim import checkpoint
+    from snowsim import checkpoint, fileio
 
     out = tmp_path / "run"
-    real, calls = checkpoint.os.fsync, []
+    real, calls = fileio.os.fsync, []
 
     def interrupted(fd):
         calls.append(fd)
@@ -116,11 +116,11 @@ def test_interrupted_checkpoint_write_then_resume(reference, tmp_path, monkeypat
             raise KeyboardInterrupt
         return real(fd)
 
-    monkeypatch.setattr(checkpoint.os, "fsync", interrupted)
+    monkeypatch.setattr(fileio.os, "fsync", interrupted)
     scene = snowsim.load_scene("stomp", {"simulation": {"duration": FRAMES / FPS}})
     with pytest.raises(KeyboardInterrupt):
         snowsim.Simulation(scene).run(out=out, progress=False, checkpoint_every=1)
-    monkeypatch.setattr(checkpoint.os, "fsync", real)
+    monkeypatch.setattr(fileio.os, "fsync", real)
     assert not (out / "checkpoint.npz.tmp").exists()
     meta, _ = checkpoint.read(out / checkpoint.NAME)
     assert meta["frame"] == 4  # the stop saved the frame boundary it had reached

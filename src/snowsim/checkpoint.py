@@ -22,11 +22,12 @@ import dataclasses
 import hashlib
 import io
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import tomli_w
+
+from .fileio import write_atomic
 
 FORMAT = 1
 """Version of the checkpoint layout."""
@@ -93,16 +94,7 @@ def write(path: Path, snap: Snapshot) -> None:
                 metrics_H0=None if m.H0 is None else np.asarray(m.H0).tolist())
     buf = io.BytesIO()
     np.savez(buf, meta=np.asarray(json.dumps(meta)), **snap.arrays)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(buf.getbuffer())
-            f.flush()
-            os.fsync(f.fileno())  # the data on disk before the rename: a crash leaves the old or the new file
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomic(path, buf.getbuffer(), durable=True)
 
 
 def read(path: Path) -> tuple[dict, dict]:

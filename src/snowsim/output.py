@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, checkpoint
+from .fileio import write_atomic
 from .physics import PHASE_NAMES, SNOW
 
 FRAME_FIELDS = {"x": "x", "v": "v", "rho": "rho", "p": "p", "material": "phase", "body": "body", "T": "T"}
@@ -94,13 +95,10 @@ def _write_failed(path: Path, e: OSError, tmp: Path | None = None) -> OutputWrit
 
 
 def _atomic_write_bytes(path: Path, data: bytes):
-    tmp = path.with_name(path.name + ".tmp")
     try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
+        write_atomic(path, data)
     except OSError as e:
-        raise _write_failed(path, e, tmp) from None
+        raise _write_failed(path, e) from None
 
 
 class RunWriter:

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..fileio import write_atomic
+
 _PLY_TYPES = {np.dtype("float32"): "float", np.dtype("float64"): "double", np.dtype("int8"): "char",
               np.dtype("uint8"): "uchar", np.dtype("int16"): "short", np.dtype("uint16"): "ushort",
               np.dtype("int32"): "int", np.dtype("uint32"): "uint"}
@@ -73,10 +75,4 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, attributes: dict | 
         head += [f"element face {len(faces)}", "property list uchar int vertex_indices"]
         body.append(frows.tobytes())
     head.append("end_header")
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(("\n".join(head) + "\n").encode("ascii"))
-        for b in body:
-            f.write(b)
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, b"".join([("\n".join(head) + "\n").encode("ascii"), *body]))

@@ -15,6 +15,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from ..fileio import write_atomic
+
 
 def write_vtu(path: Path, points: np.ndarray, point_data: dict, triangles: np.ndarray | None = None) -> Path:
     """A .vtu of ``points`` (n, 3) as vertex cells, or of ``triangles`` (nf, 3) over them."""
@@ -38,7 +40,4 @@ def write_pvd(path: Path, entries: list[tuple[float, int, str]]) -> Path:
     for t, part, file in entries:
         lines.append(f'    <DataSet timestep="{float(t)!r}" group="" part="{part}" file={quoteattr(file)}/>')
     lines += ["  </Collection>", "</VTKFile>", ""]
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("\n".join(lines), encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, "\n".join(lines).encode("utf-8"))
