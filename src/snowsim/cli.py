@@ -1,4 +1,4 @@
-"""Command line: ``snowsim run | render | export | scenes | validate | schema``.
+"""Command line: ``snowsim run | render | export | sweep | scenes | validate | schema``.
 
 Exit codes: 0 success; 2 bad input (scene, arguments, output folder);
 3 the simulation became unstable (frames so far and summary.json are kept);
@@ -95,6 +95,32 @@ def _parser() -> argparse.ArgumentParser:
                     help="export the frames whose numbers arrive on stdin, one per line, until its end "
                          "(what `snowsim run --export` does)")
     ex.add_argument("--quiet", action="store_true", help="no progress display")
+
+    sw = sub.add_parser("sweep", help="run a scene over a grid of parameter values on Dask, one run folder a point",
+                        description="Every combination of the --set values is an ordinary run in "
+                                    "OUT/runs/<key=value,...>/; OUT/sweep.csv has one row per point, "
+                                    "OUT/sweep.png the main metric. Re-running skips completed points.")
+    sw.add_argument("scene", help="path to a scene .toml file, or the name of a built-in scene")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUES", dest="settings",
+                    help="a scene key and its values: start:stop:count (ends included) or a,b,c; "
+                         "e.g. snow.temperature=-20:0:11, bodies[0].script[3].velocity[2]=0.3,0.45 (repeatable)")
+    sw.add_argument("--seeds", type=int, default=1, metavar="N",
+                    help="N replicates of every point with --seed-key = 0..N-1 (error bars in the plot)")
+    sw.add_argument("--seed-key", default="simulation.seed", metavar="KEY",
+                    help="the key --seeds sets (default simulation.seed: region jitter)")
+    sw.add_argument("--out", required=True, help="sweep folder (created if missing; re-use it to resume)")
+    sw.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
+    sw.add_argument("--threads-per-worker", type=int, metavar="K",
+                    help="Numba threads per point (default: cores / workers; 1 with --scheduler)")
+    sw.add_argument("--scheduler", metavar="ADDRESS",
+                    help="an existing Dask scheduler (tcp://host:8786) instead of a LocalCluster; its workers "
+                         "must have snowsim installed and see --out")
+    sw.add_argument("--frames", action=argparse.BooleanOptionalAction, default=True,
+                    help="write every point's frames (default) or only its metrics and summary")
+    sw.add_argument("--duration", type=_positive("--duration"), help="override simulation.duration [s]")
+    sw.add_argument("--fps", type=_positive("--fps"), help="override simulation.fps")
+    sw.add_argument("--metric", help="the sweep.csv column to plot (default: the first body's max attached mass)")
+    sw.add_argument("--quiet", action="store_true", help="no progress display")
 
     sub.add_parser("scenes", help="list the built-in scenes")
 
@@ -376,8 +402,35 @@ def _cmd_export(args) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"run": _cmd_run, "render": _cmd_render, "export": _cmd_export, "scenes": _cmd_scenes,
-             "validate": _cmd_validate, "schema": _cmd_schema}
+def _cmd_sweep(args) -> int:
+    from .runner import Terminated
+    from .sweeps import SweepError, sweep
+
+    try:
+        rows = sweep(args.scene, args.settings, args.out, seeds=args.seeds, seed_key=args.seed_key,
+                     workers=args.workers, threads_per_worker=args.threads_per_worker, scheduler=args.scheduler,
+                     frames=args.frames, duration=args.duration, fps=args.fps, metric=args.metric,
+                     progress=not args.quiet)
+    except SweepError as e:
+        return _error(str(e), EXIT_INPUT)
+    except KeyboardInterrupt as e:
+        code = EXIT_TERMINATED if isinstance(e, Terminated) else EXIT_INTERRUPTED
+        return _error(f"{e or 'interrupted'}; the points that finished are in {args.out}/sweep.csv; run the same "
+                      f"command again to run the rest", code)
+    failed = [r for r in rows if r["status"] != "completed"]
+    if not args.quiet:
+        print(f"snowsim: sweep done: {len(rows) - len(failed)} of {len(rows)} points completed -> "
+              f"{args.out}/sweep.csv", file=sys.stderr)
+    if failed:
+        for r in failed:
+            print(f"snowsim: failed: {r['point']}: {r['reason']}", file=sys.stderr)
+        return _error(f"{len(failed)} of {len(rows)} points failed (their reasons are in {args.out}/sweep.csv); "
+                      f"running the same command again re-runs them", EXIT_UNSTABLE)
+    return EXIT_OK
+
+
+_COMMANDS = {"run": _cmd_run, "render": _cmd_render, "export": _cmd_export, "sweep": _cmd_sweep,
+             "scenes": _cmd_scenes, "validate": _cmd_validate, "schema": _cmd_schema}
 
 
 if __name__ == "__main__":  # pragma: no cover

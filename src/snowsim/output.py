@@ -107,11 +107,13 @@ class RunWriter:
     RUN_FILES = ("frames", "render", "export", "metrics.csv", "summary.json", checkpoint.NAME)
     """What a run (and ``snowsim render``) writes into its folder: removed whole by ``overwrite``."""
 
-    def __init__(self, out: str | os.PathLike, sim, overwrite: bool = False, resume: bool = False):
+    def __init__(self, out: str | os.PathLike, sim, overwrite: bool = False, resume: bool = False,
+                 frames: bool = True):
         if not str(out).strip():
             raise OutputError("the output folder is empty (--out \"\"): name a folder to write the run to")
         self.dir = Path(out)
         self.frames = self.dir / "frames"
+        self.write_frames = frames  # False: metrics, summary and checkpoints only (``snowsim sweep --no-frames``)
         if self.dir.exists() and not self.dir.is_dir():
             raise OutputError(f"{self.dir}: exists and is not a folder")
         if resume:
@@ -123,7 +125,7 @@ class RunWriter:
                                   f"pass --overwrite to replace them or --resume to continue it")
             self._remove_run()
         try:
-            self.frames.mkdir(parents=True, exist_ok=True)
+            (self.frames if frames else self.dir).mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise OutputError(f"{self.dir}: cannot create the output folder ({e.strerror})") from None
         _atomic_write_bytes(self.dir / "scene.resolved.toml", sim.scene.to_toml().encode())
@@ -141,7 +143,10 @@ class RunWriter:
                 raise OutputError(f"{p}: cannot be removed for --overwrite ({e.strerror or e})") from None
 
     def write_frame(self, k: int, state):
-        """One frame, particles in fixed id order (row k is particle k in every frame)."""
+        """One frame, particles in fixed id order (row k is particle k in every frame); nothing
+        when the writer was made with ``frames=False``."""
+        if not self.write_frames:
+            return
         arrays = {key: state.by_id(name) for key, name in FRAME_FIELDS.items()}
         arrays["time"] = np.asarray(state.time, dtype=np.float64)
         arrays["frame"] = np.asarray(k, dtype=np.int64)

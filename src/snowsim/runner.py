@@ -66,7 +66,7 @@ def _kernels_cached() -> bool:
 
 def run(sim, out: str | None = None, progress: bool = True, duration: float | None = None,
         fps: float | None = None, overwrite: bool = False, checkpoint_every: int = 10,
-        resume: bool = False, on_frame=None) -> dict:
+        resume: bool = False, on_frame=None, frames: bool = True) -> dict:
     """Run ``sim`` to ``duration`` (default: the scene's) writing frames to ``out`` (if given).
 
     checkpoint_every: write ``out/checkpoint.npz`` every this many frames, at the end and at every
@@ -75,7 +75,8 @@ def run(sim, out: str | None = None, progress: bool = True, duration: float | No
     (``snowsim run --export`` hands the frames to its exporting process so).  resume: continue
     the run in ``out`` from its checkpoint (``sim`` must be new,
     built from the same scene; only the duration may differ), bit-identically to a run that was
-    not interrupted at the same thread count.
+    not interrupted at the same thread count.  frames: False writes no frame files (the metrics,
+    the summary and the checkpoints still; ``snowsim sweep --no-frames``).
 
     Returns the summary dict (also written to ``out/summary.json``).
     Raises SimulationError if the run blows up; frames written so far and
@@ -104,7 +105,7 @@ def run(sim, out: str | None = None, progress: bool = True, duration: float | No
         if first > n_frames + int(end_frame) and state.time >= duration - 1e-12 * max(1.0, duration):
             raise ckpt.CheckpointError(f"the run in {out} already reached {state.time:.6g} s; pass a longer "
                                        f"--duration to extend it")
-    writer = RunWriter(out, sim, overwrite=overwrite, resume=resume) if out else None
+    writer = RunWriter(out, sim, overwrite=overwrite, resume=resume, frames=frames) if out else None
     if writer and resume:
         writer.rewrite_metrics(metrics.columns(), metrics.rows)
     checkpoints = writer is not None and checkpoint_every > 0
@@ -177,6 +178,9 @@ def run(sim, out: str | None = None, progress: bool = True, duration: float | No
         status, reason = "interrupted", "interrupted by the user"
         _save_quietly(save, last)
         raise
+    except Exception as e:  # a bug or MemoryError: the summary must not say "completed"
+        status, reason = "failed", f"{type(e).__name__}: {e}"
+        raise
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
@@ -184,6 +188,7 @@ def run(sim, out: str | None = None, progress: bool = True, duration: float | No
         wall = _time.perf_counter() - t0
         result = summary(sim, wall, status, reason, frames_written, stats.steps - steps0)
         result["adhesion"] = metrics.summary()
+        result["frame_files"] = bool(writer and frames)
         if resume:
             result["resumed_from_frame"] = first - 1
         if writer:

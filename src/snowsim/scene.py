@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -88,11 +89,13 @@ def _builtin_text(name: str) -> str | None:
 # Loading
 # --------------------------------------------------------------------------
 
-def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
+def load_scene(source: str | Path, overrides: dict | None = None,
+               settings: list[tuple[str, Any]] | None = None) -> Scene:
     """Load a scene from a TOML file path or a built-in scene name.
 
     overrides: nested dict merged over the file before validation, e.g.
-    ``{"simulation": {"duration": 0.1}}``.
+    ``{"simulation": {"duration": 0.1}}``.  settings: ``(key path, value)`` pairs applied after
+    that (:func:`set_key`: ``"snow.temperature"``, ``"bodies[0].script[3].velocity[2]"``).
     Raises :class:`SceneError` on any problem.
     """
     src = str(source)
@@ -113,10 +116,11 @@ def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
             raise SceneError(src, "", f"no such scene file or built-in scene (built-ins: {names})")
         label = f"builtin:{src}"
         origin = label
-    return parse_scene(text, label, overrides, origin=origin)
+    return parse_scene(text, label, overrides, origin=origin, settings=settings)
 
 
-def parse_scene(text: str, label: str = "<string>", overrides: dict | None = None, origin: str | None = None) -> Scene:
+def parse_scene(text: str, label: str = "<string>", overrides: dict | None = None, origin: str | None = None,
+                settings: list[tuple[str, Any]] | None = None) -> Scene:
     """Parse and validate scene TOML text; ``label`` names it in errors."""
     try:
         raw = tomllib.loads(text)
@@ -127,8 +131,111 @@ def parse_scene(text: str, label: str = "<string>", overrides: dict | None = Non
                          "more than 3 levels)") from None
     if overrides:
         raw = _merge(raw, overrides)
+    for path, value in settings or ():
+        set_key(raw, path, value, label)
     base = Path(origin).parent if origin and not origin.startswith("builtin:") else None
     return Scene(validate(raw, label, base), origin or label)
+
+
+_KEY_TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]|(\.)")
+
+
+def parse_key(path: str, file: str = "--set") -> list[str | int]:
+    """``"bodies[0].script[3].velocity[2]"`` -> ``["bodies", 0, "script", 3, "velocity", 2]``."""
+    tokens, pos, want_name = [], 0, True
+    while pos < len(path):
+        m = _KEY_TOKEN.match(path, pos)
+        if m is None or (want_name and not m.group(1)) or (not want_name and m.group(1)):
+            raise SceneError(file, path, f"not a key path (at character {pos + 1}); write keys as in the "
+                             f"scene format: snow.temperature, bodies[0].velocity[2]")
+        if m.group(1):
+            tokens.append(m.group(1))
+            want_name = False
+        elif m.group(2):
+            tokens.append(int(m.group(2)))
+        else:
+            want_name = True
+        pos = m.end()
+    if want_name or not tokens:
+        raise SceneError(file, path, "not a key path (it ends in '.' or is empty)")
+    return tokens
+
+
+def field_of(path: str) -> Field | None:
+    """The schema Field a key path names (``"bodies[0].velocity[2]"`` -> the body's velocity), or None
+    if the path names no value of the format."""
+    sec: Any = schema.SCENE
+    for tok in parse_key(path):
+        if isinstance(tok, int):
+            continue
+        f = sec.fields.get(tok) if isinstance(sec, Section) else None
+        if f is None:
+            return None
+        sec = f.item if isinstance(f, TableArray) else f
+    return sec if isinstance(sec, Field) else None
+
+
+def set_key(raw: dict, path: str, value: Any, file: str = "--set") -> None:
+    """Set the key ``path`` of the raw (unvalidated) scene dict ``raw`` to ``value``, in place.
+
+    The path follows the scene format (:data:`schema.SCENE`): tables by name, ``[[arrays]]`` of
+    tables and the components of a vector by index.  A table missing from the file is created;
+    a vector component of a key the file leaves out starts from the key's default.  The value
+    itself is checked when the scene is validated.  SceneError for a key the format does not
+    have or an index past the scene's tables.
+    """
+    tokens = parse_key(path, file)
+    sec: Any = schema.SCENE
+    node: Any = raw
+    where = ""
+    i = 0
+    while i < len(tokens):
+        key = tokens[i]
+        last = i == len(tokens) - 1
+        if not isinstance(key, str) or not isinstance(sec, Section):
+            raise SceneError(file, path, f"{where or 'the scene'} has no [index]")
+        if key not in sec.fields:
+            close = difflib.get_close_matches(key, list(sec.fields), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise SceneError(file, where + key, f"unknown key{hint}; allowed keys here: {', '.join(sec.fields)}")
+        f = sec.fields[key]
+        name = where + key
+        if not isinstance(node, dict):
+            raise SceneError(file, where.rstrip("."), "must be a table")
+        if isinstance(f, Section):
+            if last:
+                raise SceneError(file, name, "is a table; set one of its keys: " + ", ".join(f.fields))
+            node = node.setdefault(key, {})
+            sec, where = f, name + "."
+            i += 1
+        elif isinstance(f, TableArray):
+            items = node.get(key, [])
+            if last or not isinstance(tokens[i + 1], int):
+                raise SceneError(file, name, f"is an array of [[{key}]] tables: give an index, {name}[0].KEY")
+            k = tokens[i + 1]
+            if not isinstance(items, list) or k >= len(items):
+                count = len(items) if isinstance(items, list) else 0
+                raise SceneError(file, f"{name}[{k}]", f"the scene has {count} [[{key}]] table(s)")
+            if i + 2 == len(tokens):
+                raise SceneError(file, f"{name}[{k}]", "is a table; set one of its keys: " + ", ".join(f.item.fields))
+            node, sec, where = items[k], f.item, f"{name}[{k}]."
+            i += 2
+        else:
+            if last:
+                node[key] = value
+                return
+            k = tokens[i + 1]
+            if f.kind != "vec3" or not isinstance(k, int) or i + 2 != len(tokens):
+                raise SceneError(file, path, f"{name} is a single value ({f.kind}); set it whole")
+            if k > 2:
+                raise SceneError(file, path, f"{name} has 3 components, [0] to [2]")
+            vec = node.get(key, f.default)
+            vec = list(vec) if isinstance(vec, list) and len(vec) == 3 else None
+            if vec is None:
+                raise SceneError(file, name, "has no value to set a component of; set it whole")
+            vec[k] = value
+            node[key] = vec
+            return
 
 
 def _merge(base: dict, over: dict) -> dict:

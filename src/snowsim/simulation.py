@@ -98,13 +98,13 @@ class Simulation:
 
     def run(self, out: str | None = None, progress: bool = True, duration: float | None = None,
             fps: float | None = None, overwrite: bool = False, checkpoint_every: int = 10,
-            resume: bool = False, on_frame=None) -> dict:
+            resume: bool = False, on_frame=None, frames: bool = True) -> dict:
         """Run to the scene's duration writing frames (and checkpoints) to ``out`` (if given), or
         continue the run there (``resume``): ``runner.run``."""
         from .runner import run
 
         return run(self, out=out, progress=progress, duration=duration, fps=fps, overwrite=overwrite,
-                   checkpoint_every=checkpoint_every, resume=resume, on_frame=on_frame)
+                   checkpoint_every=checkpoint_every, resume=resume, on_frame=on_frame, frames=frames)
 
     def summary(self, wall_time: float, status: str = "completed", reason: str = "", frames: int = 0,
                 steps: int | None = None) -> dict:
