@@ -43,7 +43,7 @@ def main():
     ncores = dask_distributed.cores()
     spec = f"snow.temperature=-20:0:{a.points}"
     axes = [plan.parse_set(spec)]
-    points = plan.plan(a.scene, axes, {"simulation": {"duration": a.duration}})
+    points = plan.make_points(a.scene, axes, {"simulation": {"duration": a.duration}})
     times = {"sequential": [], "sweep_2x1": [], "sweep_1x2": []}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -1,7 +1,7 @@
 """Parameter sweeps on ``dask.distributed``: the same scene over a grid of values, one run per point.
 
 ``sweep("stomp", {"snow.temperature": "-20:0:6"}, out="out/sweep")`` runs every
-combination of the swept keys (``plan``) as an ordinary run folder
+combination of the swept keys (``plan.make_points``) as an ordinary run folder
 ``out/runs/<key=value,...>/`` (its own ``scene.resolved.toml``, ``metrics.csv``,
 ``summary.json``, frames unless ``frames=False``), on a Dask ``LocalCluster``
 or an existing scheduler (``dask_distributed``), and collects one row per point
@@ -21,9 +21,9 @@ import signal
 import threading
 from pathlib import Path
 
-from .plan import DEFAULT_SEED_KEY, Axis, Point, SweepError, make_axis, parse_set, plan, seed_axis
+from .plan import DEFAULT_SEED_KEY, Axis, Point, SweepError, make_axis, make_points, parse_set, seed_axis
 
-__all__ = ["Axis", "Point", "SweepError", "make_axis", "parse_set", "plan", "sweep", "DEFAULT_SEED_KEY"]
+__all__ = ["Axis", "Point", "SweepError", "make_axis", "make_points", "parse_set", "sweep", "DEFAULT_SEED_KEY"]
 
 LOCK = ".sweep.lock"
 
@@ -76,7 +76,7 @@ def sweep(scene: str, settings, out: str | Path, seeds: int = 1, seed_key: str =
             raise SweepError(f"--threads-per-worker must be >= 1, got {nthreads}")
     else:
         nworkers, nthreads = split(workers, threads_per_worker, cores())
-    points = plan(scene, axes, over)
+    points = make_points(scene, axes, over)
     if metric is not None:
         _check_metric(metric, points)
     out = Path(out)

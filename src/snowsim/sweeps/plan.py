@@ -219,7 +219,7 @@ def seed_axis(seeds: int, seed_key: str) -> Axis:
     return Axis(seed_key, tuple(range(seeds)), seed=True)
 
 
-def plan(scene: str, axes: list[Axis], overrides: dict | None = None) -> list[Point]:
+def make_points(scene: str, axes: list[Axis], overrides: dict | None = None) -> list[Point]:
     """Every combination of the axes as a validated Point, first axis slowest.
 
     scene: a built-in name or a scene file; overrides: a nested dict merged first (``--duration``).
