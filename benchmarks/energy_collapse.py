@@ -1,7 +1,7 @@
 """Energy of a collapsing Newtonian column (the check of issue 17): does the scheme gain energy?
 
 usage: python benchmarks/energy_collapse.py [--spacing 0.005] [--pressure-solver explicit] [--cfl 0.4]
-                                            [--threads 1] [--out DIR]
+                                            [--pressure-force symmetric] [--threads 1] [--out DIR]
 
 A column a = 0.1 m wide, 2a high, in a 0.05 m slab between free-slip walls (friction 0, no
 tangential damping), tank 6a long; yield stress 0, flow index 1, consistency 4e-4 Pa s,
@@ -24,13 +24,13 @@ A = 0.1  # column width [m]
 G = 9.81
 
 
-def scene(spacing: float, solver: str, cfl: float) -> dict:
+def scene(spacing: float, solver: str, cfl: float, force: str = "symmetric") -> dict:
     return {
         "name": "collapse", "description": "Newtonian column collapse (energy check)",
         "simulation": {"duration": 0.15, "fps": 200, "pressure_solver": solver, "cfl": cfl},
         "domain": {"min": [0.0, 0.0, 0.0], "max": [6 * A, 0.05, 3 * A], "walls": ["x-", "x+", "y-", "y+", "z-"],
                    "wall": {"friction": 0.0, "tangential_damping_ratio": 0.0}},
-        "snow": {"density": 400.0, "spacing": spacing, "stiffness": 900.0,
+        "snow": {"density": 400.0, "spacing": spacing, "stiffness": 900.0, "pressure_force": force,
                  "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": 4e-4}},
         "heat": {"enabled": False}, "sintering": {"enabled": False},
         "regions": [{"shape": "box", "min": [0.0, 0.0, 0.0], "max": [A, 0.05, 2 * A]}],
@@ -42,6 +42,7 @@ def main():
     ap.add_argument("--spacing", type=float, default=0.005, help="0.01: 1,000 particles; 0.005: 8,000")
     ap.add_argument("--pressure-solver", default="explicit", choices=("explicit", "implicit"))
     ap.add_argument("--cfl", type=float, default=0.4)
+    ap.add_argument("--pressure-force", default="symmetric", choices=("symmetric", "mueller2003", "conservative"))
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--out", type=Path, help="keep the run here (default: a temporary folder)")
     a = ap.parse_args()
@@ -50,7 +51,8 @@ def main():
     from snowsim.output import list_frames, read_frame
 
     threads.configure(threads=a.threads)
-    sc = snowsim.Scene(snowsim.scene.validate(scene(a.spacing, a.pressure_solver, a.cfl), "<collapse>"), "<collapse>")
+    cfg = scene(a.spacing, a.pressure_solver, a.cfl, a.pressure_force)
+    sc = snowsim.Scene(snowsim.scene.validate(cfg, "<collapse>"), "<collapse>")
     with tempfile.TemporaryDirectory() as tmp:
         out = a.out or Path(tmp) / "run"
         summary = snowsim.Simulation(sc).run(out=str(out), progress=False, overwrite=True)
@@ -66,7 +68,8 @@ def main():
     tau = e[:, 0] * math.sqrt(2 * G / A)
     k = int(np.argmin(abs(tau - 2.0)))
     print(json.dumps({
-        "particles": summary["particles"]["total"], "pressure_solver": a.pressure_solver, "cfl": a.cfl,
+        "particles": summary["particles"]["total"], "pressure_solver": a.pressure_solver,
+        "pressure_force": a.pressure_force, "cfl": a.cfl,
         "steps": summary["steps"],
         "energy_gain_max_J": float((energy - energy[0]).max()),
         "energy_change_at_tau2_J": float(energy[k] - energy[0]),

@@ -109,6 +109,70 @@ def _ghost_planes(d, h, spacing):
     return acc
 
 
+@njit(inline="always", cache=True)
+def _ghost_planes_slope(d, h, spacing):
+    """d/dd of ``_ghost_planes``: sum_k -8 z_k (h^2 - z_k^2)^3 (0 for d < 0, where it is constant)."""
+    if d < 0.0:
+        return 0.0
+    acc = 0.0
+    z = d + 0.5 * spacing
+    h2 = h * h
+    while z < h:
+        q = h2 - z * z
+        acc -= 8.0 * z * q * q * q
+        z += spacing
+    return acc
+
+
+@njit(parallel=True, cache=True)
+def wall_pressure_acceleration(x, rho, p, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, acc):
+    """acc[i] -= (p_i / rho_i^2) grad_i rho_ghost(x_i) [m/s^2]: the pressure push of the walls that
+    makes ``wall_density`` part of a conserved energy (``pressure_conservative``).
+
+    rho_ghost = rho_0 (s1 - gamma s2), s1 = sum_k f_k, s2 = sum_{k<l} f_k f_l (``wall_density``), so
+    d rho_ghost / d f_k = rho_0 (1 - gamma (s1 - f_k)), and f_k depends on the distance d_k to wall
+    k (d_k = x_a - lo_a or hi_a - x_a).  Nothing where the ghost density is clamped at 0.
+    """
+    for i in prange(x.shape[0]):
+        if p[i] == 0.0:
+            continue
+        f0 = f1 = f2 = f3 = f4 = f5 = 0.0
+        g0 = g1 = g2 = g3 = g4 = g5 = 0.0
+        for face in range(6):
+            if walled[face] == 0:
+                continue
+            a = face // 2
+            d = x[i, a] - lo[a] if face % 2 == 0 else hi[a] - x[i, a]
+            if d < h:
+                f = plane_coef * _ghost_planes(d, h, spacing) / rho0
+                g = plane_coef * _ghost_planes_slope(d, h, spacing) / rho0
+                if face % 2 == 1:
+                    g = -g  # d d_k / d x_a = -1 for an upper face
+                if face == 0:
+                    f0, g0 = f, g
+                elif face == 1:
+                    f1, g1 = f, g
+                elif face == 2:
+                    f2, g2 = f, g
+                elif face == 3:
+                    f3, g3 = f, g
+                elif face == 4:
+                    f4, g4 = f, g
+                else:
+                    f5, g5 = f, g
+        s1 = f0 + f1 + f2 + f3 + f4 + f5
+        if s1 == 0.0:
+            continue
+        s2 = (f0 * (f1 + f2 + f3 + f4 + f5) + f1 * (f2 + f3 + f4 + f5) + f2 * (f3 + f4 + f5)
+              + f3 * (f4 + f5) + f4 * f5)
+        if s1 - edge_coef * s2 <= 0.0:
+            continue
+        c = p[i] / (rho[i] * rho[i]) * rho0
+        acc[i, 0] -= c * ((1.0 - edge_coef * (s1 - f0)) * g0 + (1.0 - edge_coef * (s1 - f1)) * g1)
+        acc[i, 1] -= c * ((1.0 - edge_coef * (s1 - f2)) * g2 + (1.0 - edge_coef * (s1 - f3)) * g3)
+        acc[i, 2] -= c * ((1.0 - edge_coef * (s1 - f4)) * g4 + (1.0 - edge_coef * (s1 - f5)) * g5)
+
+
 @njit(cache=True)
 def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho):
     """rho[i] += density of the (virtual) snow lattice continued beyond the walled faces.

@@ -22,13 +22,20 @@ from .contacts import (
 )
 from .heat import HeatRate, TemperatureUpdate
 from .integrator import CommitVelocity, Drift, Kick, Kinematics, SimulationError, TimeStep
-from .pressure import Density, EquationOfState, Gravity, ImplicitPressureSolve, PressureGravity
+from .pressure import (
+    Density,
+    EquationOfState,
+    Gravity,
+    ImplicitPressureSolve,
+    PressureGravity,
+    PressureGravityConservative,
+)
 from .sintering import Sintering
 from .sph import CellSort, PairGradients
 from .viscosity import ExplicitViscosity, ImplicitViscositySolve, ViscosityFromVelocity, YieldLaw
 
 __all__ = ["ContactLinearisation", "SimulationError", "Stage", "StepData", "StepStats", "TimeStep", "build",
-           "CONTACT_SOLVERS", "PRESSURE_SOLVERS", "VISCOSITY_INTEGRATIONS"]
+           "CONTACT_SOLVERS", "PRESSURE_FORCES", "PRESSURE_SOLVERS", "VISCOSITY_INTEGRATIONS"]
 
 
 class Plan:
@@ -40,9 +47,14 @@ class Plan:
         self.forces, self.measure_first, self.solves, self.after_solves = [], [], [], []
 
 
+PRESSURE_FORCES = {"symmetric": PressureGravity, "mueller2003": PressureGravity,
+                   "conservative": PressureGravityConservative}
+"""snow.pressure_force -> the explicit pressure's force stage (the implicit solver has its own)."""
+
+
 def _explicit_pressure(model, plan: Plan):
     plan.forces += [EquationOfState(model.sph, model.pressure)]
-    return [PressureGravity(model.sph, model.pressure, model.time)]
+    return [PRESSURE_FORCES[model.pressure.form](model.sph, model.pressure, model.time)]
 
 
 def _implicit_pressure(model, plan: Plan):

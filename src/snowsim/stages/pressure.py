@@ -13,10 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..physics import pressure_conservative as pc
 from ..physics import pressure_implicit_euler as pie
 from ..physics import pressure_mueller2003 as pm
 from ..physics.integrator_symplectic_euler import add_into
-from ..physics.walls_bell2005 import wall_density, wall_edge_coef, wall_plane_coef
+from ..physics.walls_bell2005 import wall_density, wall_edge_coef, wall_plane_coef, wall_pressure_acceleration
 from ..state import FieldSpec
 from .base import Stage, StepData
 from .integrator import TimeStepParams
@@ -28,7 +29,8 @@ class PressureParams:
     """Equation of state, pressure force and its solver (static).
 
     stiffness: k [m^2/s^2]; sound_speed: sqrt(k) [m/s]; clamp_negative: p >= 0; scale: factor of
-    Müller's pressure sum (``pm.PRESSURE_FORMS``); wall_plane_coef [kg/m^11], wall_edge_coef:
+    Müller's pressure sum (``pm.PRESSURE_FORMS``); form: ``snow.pressure_force`` (its explicit
+    force stage: ``stages.PRESSURE_FORCES``); wall_plane_coef [kg/m^11], wall_edge_coef:
     calibration of the walls' ghost density (``walls_bell2005.wall_plane_coef``, ``wall_edge_coef``);
     implicit solve: tolerance (mean |residual| / rho0), min_iterations, max_iterations, courant
     (acoustic limit dt <= courant h / c).
@@ -38,6 +40,7 @@ class PressureParams:
     sound_speed: float
     clamp_negative: bool
     scale: float
+    form: str
     wall_plane_coef: float
     wall_edge_coef: float
     tolerance: float
@@ -51,7 +54,8 @@ class PressureParams:
         k = snow["stiffness"]
         plane = wall_plane_coef(sph.rho0, sph.spacing, sph.h, sph.mass)
         return cls(stiffness=k, sound_speed=math.sqrt(k), clamp_negative=snow["negative_pressure"] == "clamp",
-                   scale=pm.PRESSURE_FORMS[snow["pressure_force"]], wall_plane_coef=plane,
+                   scale=pm.PRESSURE_FORMS[snow["pressure_force"]], form=snow["pressure_force"],
+                   wall_plane_coef=plane,
                    wall_edge_coef=wall_edge_coef(sph.rho0, sph.spacing, sph.h, sph.mass, plane),
                    tolerance=sim["pressure_tolerance"], min_iterations=sim["pressure_min_iterations"],
                    max_iterations=sim["pressure_max_iterations"], courant=sim["implicit_courant"])
@@ -100,6 +104,18 @@ class PressureGravity(Stage):
 
     def limits(self, state, step):
         return (("cfl", self.time.cfl * self.sph.h / (self.pr.sound_speed + step.vmax)),)
+
+
+class PressureGravityConservative(PressureGravity):
+    """acc = the energy-conserving pressure force / rho + g (``physics.pressure_conservative``), the
+    walls' ghost density with its force (``walls_bell2005.wall_pressure_acceleration``)."""
+
+    def apply(self, state, step: StepData):
+        sph, pr = self.sph, self.pr
+        pc.pressure_gravity_acceleration(state.x, state.m, state.rho, state.p, step.nbr_start, step.nbr,
+                                         sph.h * sph.h, sph.poly6_coef, sph.gravity, state.acc)
+        wall_pressure_acceleration(state.x, state.rho, state.p, sph.lo, sph.hi, sph.walled, sph.h, sph.spacing,
+                                   pr.wall_plane_coef, pr.wall_edge_coef, sph.rho0, state.acc)
 
 
 class Gravity(Stage):
