@@ -5,7 +5,7 @@ A Newtonian column (yield stress 0, n = 1, mu = 4e-4 Pa s; a = 0.1 m wide, 2a hi
 gravity.  With no inflow of energy, E(t) = sum 1/2 m v^2 + m g z must not rise above E(0); the
 internal (compression) energy k (rho - rho_0)^2 / (2 rho_0) per volume is below 1e-3 J here and
 is left out.  Tolerance: a rise of at most 0.5 % of the potential energy released by
-t sqrt(2 g / a) = 2, at two resolutions (512 and 4,096 particles) and two time-step factors.
+t sqrt(2 g / a) = 2, at 512 and 1,000 particles (4,096 with the slow tests) and two time-step factors.
 The largest speed must stay below the free fall of the column's top, 2 sqrt(2 g a) = 2.8 m/s.
 
 ``snow.pressure_force = "conservative"`` (physics/pressure_conservative.py) is the gradient of
@@ -37,7 +37,8 @@ COLLAPSE = {
 }
 
 
-@pytest.mark.parametrize("spacing, cfl", [(0.0125, 0.4), (0.0125, 0.2), (0.00625, 0.4)])
+@pytest.mark.parametrize("spacing, cfl", [(0.0125, 0.4), (0.0125, 0.2), (0.01, 0.4),
+                                          pytest.param(0.00625, 0.4, marks=pytest.mark.slow)])
 def test_collapse_never_gains_energy(tmp_path, spacing, cfl):
     sc = scene({"snow": {"spacing": spacing}, "simulation": {"cfl": cfl}}, base=COLLAPSE)
     snowsim.Simulation(sc).run(out=str(tmp_path), progress=False, checkpoint_every=0)

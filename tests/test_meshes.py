@@ -52,11 +52,13 @@ def test_shell_is_one_layer():
 
 
 def test_sphere_volume_converges():
-    """Voxelised volume N s^3 -> 4/3 pi r^3; the error shrinks with s (surface error ~ s / r)."""
-    sph = trimesh.creation.icosphere(subdivisions=4, radius=0.5)
-    exact = 4 / 3 * math.pi * 0.5**3 * 0.998  # icosphere volume is 0.2 % below the sphere's at this level
+    """Voxelised volume N s^3 -> the mesh's own volume (an icosphere of r = 0.5, 1,280 faces: 0.9 %
+    below 4/3 pi r^3); the error shrinks with s (surface error ~ s / r): measured 6.3, 1.7, 0.04 %."""
+    sph = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    exact = sph.volume
+    assert abs(exact / (4 / 3 * math.pi * 0.5**3) - 1) < 0.01
     errs = [abs(len(voxelise(sph.vertices, sph.faces, s)) * s**3 - exact) / exact for s in (0.1, 0.05, 0.025)]
-    assert errs[-1] < 0.01 and errs[-1] < errs[0]
+    assert errs[-1] < 0.01 and errs[2] < errs[1] < errs[0]
 
 
 def test_winding_number_inside_outside():

@@ -102,13 +102,18 @@ def test_sweep_equals_runs_one_by_one(small, tmp_path):
         [(-10, -1), (-10, -2), (0, -1), (0, -2)]
     assert all(r["status"] == "completed" for r in rows)
     assert (out / "sweep.png").stat().st_size > 10_000
-    # the same points, one after another with `snowsim run` (one interpreter, the CLI's own main)
+    # the same points, one after another with `snowsim run --threads 1` (the CLI's main, in this process)
+    import numba
+
     alone = tmp_path / "alone"
-    code = "import sys; from snowsim.cli import main; sys.exit(max(main(a) for a in %r))" % [
-        ["run", str(out / "runs" / n / "scene.resolved.toml"), "--out", str(alone / n), "--threads", "1", "--quiet"]
-        for n in NAMES]
-    q = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert q.returncode == 0, q.stderr
+    before = numba.get_num_threads()
+    try:
+        for n in NAMES:
+            args = ["run", str(out / "runs" / n / "scene.resolved.toml"), "--out", str(alone / n), "--threads", "1",
+                    "--quiet"]
+            assert main(args) == 0
+    finally:
+        numba.set_num_threads(before)
     for r in rows:
         n = r["point"]
         run, ref = out / "runs" / n, alone / n
@@ -184,11 +189,15 @@ def test_killed_worker_loses_only_its_point(small, tmp_path, cluster):
         assert json.loads((out / "runs" / r["point"] / "summary.json").read_text())["status"] == "completed"
 
 
-def test_interrupted_sweep_resumes(small, tmp_path):
-    """SIGTERM the sweep after its first point: exit 143, the finished points in sweep.csv, the rest
-    interrupted; the same command again runs only the rest, and every point completes exactly once."""
+def test_interrupted_sweep_resumes(small, tmp_path, cluster):
+    """SIGTERM the sweep (on an existing cluster) after its first point: exit 143, the finished
+    points in sweep.csv, the rest interrupted.  The cluster's worker goes on with the point it was
+    running; the same command again waits for that point's lock and takes its result, runs only
+    the rest, and every point completes exactly once."""
+    lc, client = cluster
     out = tmp_path / "sweep"
-    args = [str(small), "--set", "snow.temperature=-12:0:4", "--out", str(out), "--workers", "1", "--no-frames"]
+    args = [str(small), "--set", "snow.temperature=-12:0:4", "--out", str(out), "--scheduler", lc.scheduler_address,
+            "--no-frames"]
     p = subprocess.Popen([sys.executable, "-m", "snowsim", "sweep", *args], stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 180
     while time.time() < deadline and p.poll() is None:
@@ -200,19 +209,27 @@ def test_interrupted_sweep_resumes(small, tmp_path):
     assert p.returncode == 143, err
     assert "run the same command again" in err
     first = _table(out)
+    first_events = _journal(out)
     done = [r["point"] for r in first if r["status"] == "completed"]
     assert 1 <= len(done) < 4, first
     assert {r["status"] for r in first if r["point"] not in done} == {"interrupted"}
     q = _sweep_cli(args)
     assert q.returncode == 0, q.stderr
     assert "Warning" not in q.stderr and "Traceback" not in q.stderr, q.stderr
-    assert f"({len(done)} completed before)" in q.stderr, q.stderr
+    before = int(q.stderr.split(" completed before)")[0].rsplit("(", 1)[1])
+    assert len(done) <= before < 4, q.stderr  # and those the worker finished after the SIGTERM
     rows = _table(out)
     assert [r["status"] for r in rows] == ["completed"] * 4
     events = [(e["point"], e["event"]) for e in _journal(out)]
+    second = [(e["point"], e["event"]) for e in _journal(out)][len(first_events):]
     for r in rows:
-        assert events.count((r["point"], "completed")) == 1, events
-        assert events.count((r["point"], "skipped")) == (r["point"] in done)
+        n = r["point"]
+        assert events.count((n, "completed")) <= 1, events  # never run to completion twice
+        if n in done:
+            assert second.count((n, "skipped")) == 1 and (n, "completed") not in second
+        else:  # run by the second sweep, or finished by the worker after the SIGTERM and skipped
+            assert second.count((n, "completed")) + second.count((n, "skipped")) == 1, second
+        assert json.loads((out / "runs" / n / "summary.json").read_text())["status"] == "completed"
 
 
 @pytest.mark.parametrize("args, words", [
