@@ -142,12 +142,10 @@ def wall_pressure_acceleration(x, rho, p, lo, hi, walled, h, spacing, plane_coef
             if walled[face] == 0:
                 continue
             a = face // 2
-            d = x[i, a] - lo[a] if face % 2 == 0 else hi[a] - x[i, a]
+            sign, d = wall_face(face, x[i, a], lo[a], hi[a])
             if d < h:
                 f = plane_coef * _ghost_planes(d, h, spacing) / rho0
-                g = plane_coef * _ghost_planes_slope(d, h, spacing) / rho0
-                if face % 2 == 1:
-                    g = -g  # d d_k / d x_a = -1 for an upper face
+                g = sign * plane_coef * _ghost_planes_slope(d, h, spacing) / rho0  # d d_k / d x_a = sign
                 if face == 0:
                     f0, g0 = f, g
                 elif face == 1:
