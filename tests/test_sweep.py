@@ -191,9 +191,9 @@ def test_killed_worker_loses_only_its_point(small, tmp_path, cluster):
 
 def test_interrupted_sweep_resumes(small, tmp_path, cluster):
     """SIGTERM the sweep (on an existing cluster) after its first point: exit 143, the finished
-    points in sweep.csv, the rest interrupted.  The cluster's worker goes on with the point it was
-    running; the same command again waits for that point's lock and takes its result, runs only
-    the rest, and every point completes exactly once."""
+    points in sweep.csv, the rest interrupted.  The cluster's workers go on with the points they
+    were running; the same command again skips those that finished (or waits for a point's lock
+    and takes its result), runs only the rest, and no point completes twice."""
     lc, client = cluster
     out = tmp_path / "sweep"
     args = [str(small), "--set", "snow.temperature=-12:0:4", "--out", str(out), "--scheduler", lc.scheduler_address,
@@ -216,8 +216,11 @@ def test_interrupted_sweep_resumes(small, tmp_path, cluster):
     q = _sweep_cli(args)
     assert q.returncode == 0, q.stderr
     assert "Warning" not in q.stderr and "Traceback" not in q.stderr, q.stderr
-    before = int(q.stderr.split(" completed before)")[0].rsplit("(", 1)[1])
-    assert len(done) <= before < 4, q.stderr  # and those the worker finished after the SIGTERM
+    if "all completed before, nothing to run" in q.stderr:  # the workers finished every point meanwhile
+        before = 4
+    else:
+        before = int(q.stderr.split(" completed before)")[0].rsplit("(", 1)[1])
+    assert len(done) <= before <= 4, q.stderr  # and those the workers finished after the SIGTERM
     rows = _table(out)
     assert [r["status"] for r in rows] == ["completed"] * 4
     events = [(e["point"], e["event"]) for e in _journal(out)]
