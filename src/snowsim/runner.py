@@ -31,6 +31,20 @@ def _raise_terminated(signum, frame):
     raise Terminated(f"terminated by {signal.Signals(signum).name}")
 
 
+def raise_on_sigterm():
+    """From now on SIGTERM raises ``Terminated`` (handled as Ctrl-C is), where signals can be handled
+    (the main thread).  Returns the handler to give back to ``restore_sigterm``; None elsewhere."""
+    if threading.current_thread() is threading.main_thread():
+        return signal.signal(signal.SIGTERM, _raise_terminated)
+    return None
+
+
+def restore_sigterm(old) -> None:
+    """Put back the SIGTERM handler that ``raise_on_sigterm`` replaced."""
+    if old is not None:
+        signal.signal(signal.SIGTERM, old)
+
+
 def _check_finite(state):
     """SimulationError if a position or velocity is not finite (checked before a frame is written)."""
     if not (np.isfinite(state.x).all() and np.isfinite(state.v).all()):
@@ -110,9 +124,7 @@ def run(sim, out: str | None = None, progress: bool = True, duration: float | No
         writer.rewrite_metrics(metrics.columns(), metrics.rows)
     checkpoints = writer is not None and checkpoint_every > 0
     bar = Progress(n_frames + int(end_frame), enabled=progress)
-    old_term = None
-    if threading.current_thread() is threading.main_thread():
-        old_term = signal.signal(signal.SIGTERM, _raise_terminated)
+    old_term = raise_on_sigterm()
     t0 = _time.perf_counter()
     status, reason = "completed", ""
     frames_written = first
@@ -182,8 +194,7 @@ def run(sim, out: str | None = None, progress: bool = True, duration: float | No
         status, reason = "failed", f"{type(e).__name__}: {e}"
         raise
     finally:
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        restore_sigterm(old_term)
         bar.close()
         wall = _time.perf_counter() - t0
         result = summary(sim, wall, status, reason, frames_written, stats.steps - steps0)

@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import datetime
 import json
-import signal
-import threading
 from pathlib import Path
 
 from .plan import DEFAULT_SEED_KEY, Axis, Point, SweepError, make_axis, make_points, parse_set, seed_axis
@@ -57,6 +55,7 @@ def sweep(scene: str, settings, out: str | Path, seeds: int = 1, seed_key: str =
     anything runs, for a bad key, value, option or scheduler; KeyboardInterrupt (Ctrl-C, SIGTERM)
     after recording the points that finished.
     """
+    from ..runner import raise_on_sigterm, restore_sigterm
     from . import table
     from .dask_distributed import Cluster, cores, execute, split
     from .worker import done_before
@@ -83,27 +82,24 @@ def sweep(scene: str, settings, out: str | Path, seeds: int = 1, seed_key: str =
     if out.exists() and not out.is_dir():
         raise SweepError(f"{out}: exists and is not a folder")
     runs = out / "runs"
-
-    def todo_now():
-        return [p for p in points if done_before(runs / p.name, p.scene_toml, frames) is None]
-
-    todo = todo_now()
+    # the summaries of points completed before; one another sweep completes after this check is
+    # still not run twice: its worker takes the result under the point's lock (worker.run_point)
+    earlier = {p.name: done_before(runs / p.name, p.scene_toml, frames) for p in points}
+    todo = [p for p in points if earlier[p.name] is None]
     cluster = None
     if todo:
         cluster = Cluster(scheduler, min(nworkers, len(todo)) or 1, nthreads)
     lock = None
     try:
         lock = _lock(out)
-        todo = todo_now()  # under the lock: another sweep may have finished some meanwhile
-        names = {p.name for p in todo}
         journal = _Journal(out / "sweep.jsonl")
         _write_definition(out, scene, axes, points, frames, over, nworkers, nthreads, scheduler)
         rows = {}
         for p in points:
-            if p.name in names:
+            if earlier[p.name] is None:
                 rows[p.name] = table.row(p, "pending", "", None)
             else:
-                rows[p.name] = table.row(p, "completed", "", done_before(runs / p.name, p.scene_toml, frames))
+                rows[p.name] = table.row(p, "completed", "", earlier[p.name])
                 journal.write(p.name, "skipped", "completed before with the same resolved scene")
         by_name = {p.name: p for p in points}
 
@@ -131,28 +127,28 @@ def sweep(scene: str, settings, out: str | Path, seeds: int = 1, seed_key: str =
                   "source": p.source, "frames": frames, "threads": nthreads,
                   "checkpoint_every": checkpoint_every} for p in todo]
         if specs:
-            old = _on_sigterm()
+            old = raise_on_sigterm()
             try:
                 execute(cluster, specs, on_result, progress=progress, total=len(points),
                         skipped=len(points) - len(todo))
             except KeyboardInterrupt as e:
                 cluster.close()  # the LocalCluster's workers stop; a point may have completed meanwhile
                 cluster = None
+                reason = str(e) or "interrupted by the user"
                 for p in todo:
                     if rows[p.name]["status"] != "pending":
                         continue
-                    earlier = done_before(runs / p.name, p.scene_toml, frames)
-                    if earlier is not None:
-                        rows[p.name] = table.row(p, "completed", "", earlier)
-                        journal.write(p.name, "completed", "", earlier.get("wall_time_s"))
+                    finished = done_before(runs / p.name, p.scene_toml, frames)
+                    if finished is not None:
+                        rows[p.name] = table.row(p, "completed", "", finished)
+                        journal.write(p.name, "completed", "", finished.get("wall_time_s"))
                     else:
-                        rows[p.name] = table.row(p, "interrupted", str(e) or "interrupted by the user", None)
-                        journal.write(p.name, "interrupted", str(e) or "interrupted by the user")
+                        rows[p.name] = table.row(p, "interrupted", reason, None)
+                        journal.write(p.name, "interrupted", reason)
                 write_table()
                 raise
             finally:
-                if old is not None:
-                    signal.signal(signal.SIGTERM, old)
+                restore_sigterm(old)
         result = [rows[p.name] for p in points]
         if plot:
             _plot(out, axes, result, metric or table.default_metric(result), points[0].config["name"], progress)
@@ -205,15 +201,6 @@ def _lock(out: Path):
         raise SweepError(f"{out}: another sweep is running in this folder; wait for it or choose another --out")\
             from None
     return f
-
-
-def _on_sigterm():
-    """SIGTERM raises ``runner.Terminated`` (a KeyboardInterrupt) in the main thread while points run."""
-    from ..runner import _raise_terminated
-
-    if threading.current_thread() is threading.main_thread():
-        return signal.signal(signal.SIGTERM, _raise_terminated)
-    return None
 
 
 class _Journal:
