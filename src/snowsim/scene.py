@@ -195,9 +195,7 @@ def set_key(raw: dict, path: str, value: Any, file: str = "--set") -> None:
         if not isinstance(key, str) or not isinstance(sec, Section):
             raise SceneError(file, path, f"{where or 'the scene'} has no [index]")
         if key not in sec.fields:
-            close = difflib.get_close_matches(key, list(sec.fields), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise SceneError(file, where + key, f"unknown key{hint}; allowed keys here: {', '.join(sec.fields)}")
+            raise _unknown_key(file, where, key, sec)
         f = sec.fields[key]
         name = where + key
         if not isinstance(node, dict):
@@ -305,16 +303,20 @@ def _resolve_file(item: dict, name: str, key: str, shape: str, load, error, requ
         item[key] = str(path)
 
 
+def _unknown_key(file: str, path: str, key: str, sec: Section) -> SceneError:
+    """The error for ``key`` under ``path`` that ``sec`` does not have, with the closest key it has."""
+    close = difflib.get_close_matches(key, list(sec.fields), n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    return SceneError(file, path + key, f"unknown key{hint}; allowed keys here: {', '.join(sec.fields)}")
+
+
 def _section(raw: Any, sec: Section, path: str, file: str) -> dict:
     where = path.rstrip(".") or "(top level)"
     if not isinstance(raw, dict):
         raise SceneError(file, where, f"must be a table, got {_typename(raw)}")
     for key in raw:
         if key not in sec.fields:
-            close = difflib.get_close_matches(str(key), list(sec.fields), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            allowed = ", ".join(sec.fields)
-            raise SceneError(file, path + str(key), f"unknown key{hint}; allowed keys here: {allowed}")
+            raise _unknown_key(file, path, str(key), sec)
     out = {}
     for key, f in sec.fields.items():
         name = path + key
