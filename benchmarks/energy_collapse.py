@@ -1,7 +1,7 @@
 """Energy of a collapsing Newtonian column (the check of issue 17): does the scheme gain energy?
 
 usage: python benchmarks/energy_collapse.py [--spacing 0.005] [--pressure-solver explicit] [--cfl 0.4]
-                                            [--pressure-force symmetric] [--threads 1] [--out DIR]
+                                            [--pressure-force conservative] [--threads 1] [--out DIR]
 
 A column a = 0.1 m wide, 2a high, in a 0.05 m slab between free-slip walls (friction 0, no
 tangential damping), tank 6a long; yield stress 0, flow index 1, consistency 4e-4 Pa s,
@@ -24,7 +24,7 @@ A = 0.1  # column width [m]
 G = 9.81
 
 
-def scene(spacing: float, solver: str, cfl: float, force: str = "symmetric") -> dict:
+def scene(spacing: float, solver: str, cfl: float, force: str = "conservative") -> dict:
     return {
         "name": "collapse", "description": "Newtonian column collapse (energy check)",
         "simulation": {"duration": 0.15, "fps": 200, "pressure_solver": solver, "cfl": cfl},
@@ -42,7 +42,7 @@ def main():
     ap.add_argument("--spacing", type=float, default=0.005, help="0.01: 1,000 particles; 0.005: 8,000")
     ap.add_argument("--pressure-solver", default="explicit", choices=("explicit", "implicit"))
     ap.add_argument("--cfl", type=float, default=0.4)
-    ap.add_argument("--pressure-force", default="symmetric", choices=("symmetric", "mueller2003", "conservative"))
+    ap.add_argument("--pressure-force", default="conservative", choices=("conservative", "symmetric", "mueller2003"))
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--out", type=Path, help="keep the run here (default: a temporary folder)")
     a = ap.parse_args()

@@ -5,13 +5,15 @@ A Newtonian column (yield stress 0, n = 1, mu = 4e-4 Pa s; a = 0.1 m wide, 2a hi
 gravity.  With no inflow of energy, E(t) = sum 1/2 m v^2 + m g z must not rise above E(0); the
 internal (compression) energy k (rho - rho_0)^2 / (2 rho_0) per volume is below 1e-3 J here and
 is left out.  Tolerance: a rise of at most 0.5 % of the potential energy released by
-t sqrt(2 g / a) = 2, at 512 and 1,000 particles (4,096 with the slow tests) and two time-step factors.
+t sqrt(2 g / a) = 2, at 512 and 1,000 particles (4,096 with the slow tests) and two time-step
+factors, for the explicit and the implicit (backward Euler) pressure.
 The largest speed must stay below the free fall of the column's top, 2 sqrt(2 g a) = 2.8 m/s.
 
-``snow.pressure_force = "conservative"`` (physics/pressure_conservative.py) is the gradient of
-the energy the poly6 density defines, walls included; Müller's spiky-gradient force gains energy
-exponentially here (+0.07 J at 1,000 particles, +0.65 J at 8,000, where 0.15-0.19 J of potential
-energy is released; benchmarks/energy_collapse.py).
+``snow.pressure_force = "conservative"`` (the default; physics/pressure_conservative.py) is the
+gradient of the energy the poly6 density defines, walls included; Müller's spiky-gradient force
+gains energy exponentially here (explicit: +0.07 J at 1,000 particles, +0.65 J at 8,000, where
+0.15-0.19 J of potential energy is released; implicit: +0.004 J and +0.012 J;
+benchmarks/energy_collapse.py).
 """
 
 import math
@@ -37,10 +39,13 @@ COLLAPSE = {
 }
 
 
-@pytest.mark.parametrize("spacing, cfl", [(0.0125, 0.4), (0.0125, 0.2), (0.01, 0.4),
-                                          pytest.param(0.00625, 0.4, marks=pytest.mark.slow)])
-def test_collapse_never_gains_energy(tmp_path, spacing, cfl):
-    sc = scene({"snow": {"spacing": spacing}, "simulation": {"cfl": cfl}}, base=COLLAPSE)
+@pytest.mark.parametrize("solver, spacing, cfl", [
+    ("explicit", 0.0125, 0.4), ("explicit", 0.0125, 0.2), ("explicit", 0.01, 0.4),
+    ("implicit", 0.0125, 0.4), ("implicit", 0.0125, 0.2), ("implicit", 0.01, 0.4),
+    pytest.param("explicit", 0.00625, 0.4, marks=pytest.mark.slow),
+    pytest.param("implicit", 0.00625, 0.4, marks=pytest.mark.slow)])
+def test_collapse_never_gains_energy(tmp_path, solver, spacing, cfl):
+    sc = scene({"snow": {"spacing": spacing}, "simulation": {"cfl": cfl, "pressure_solver": solver}}, base=COLLAPSE)
     snowsim.Simulation(sc).run(out=str(tmp_path), progress=False, checkpoint_every=0)
     m = 400.0 * spacing ** 3
     e, vmax = [], 0.0
@@ -55,8 +60,3 @@ def test_collapse_never_gains_energy(tmp_path, spacing, cfl):
     assert (total - total[0]).max() <= 0.005 * released, (total - total[0]).max()
     assert total[-1] - total[0] > -0.1 * released  # and it is not just damped away
     assert vmax < 2 * math.sqrt(2 * G * A)
-
-
-def test_conservative_force_is_explicit_only():
-    with pytest.raises(snowsim.SceneError, match="not yet available"):
-        scene({"simulation": {"pressure_solver": "implicit"}}, base=COLLAPSE)

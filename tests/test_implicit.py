@@ -20,7 +20,13 @@ from snowsim.physics.neighbours_grid import NeighbourGrid
 from snowsim.physics.pressure_implicit_euler import ImplicitPressure
 from snowsim.physics.pressure_mueller2003 import density_summation
 from snowsim.physics.sph_kernels_mueller2003 import pair_gradients, poly6_coef, spiky_grad_coef
-from snowsim.physics.walls_bell2005 import wall_contact_acceleration
+from snowsim.physics.walls_bell2005 import (
+    wall_contact_acceleration,
+    wall_density,
+    wall_density_gradient,
+    wall_edge_coef,
+    wall_plane_coef,
+)
 from snowsim.rigid_bodies import RigidBodies
 
 M = 4e-4  # kg, a snow particle of 1 cm at 400 kg/m^3
@@ -198,6 +204,57 @@ def test_implicit_pressure_satisfies_its_equation(dt):
     active = p > 0
     assert np.abs(r[active]).mean() < 2 * tol * c["rho0"]
     assert np.all(r[~active] <= 2 * tol * c["rho0"] * 50)  # clamped: expanding (r <= 0), up to the tolerance
+
+
+def conservative_packing(dt_wall=0.003):
+    """compressed_packing on a floor: a z- wall 0.3 spacings below the lowest layer, its ghost
+    density in rho and its gradient g_i (``walls_bell2005.wall_density_gradient``)."""
+    c = compressed_packing()
+    s, h, rho0 = 0.01, 0.02, 400.0
+    lo, hi = np.array([0.0, 0.0, 0.05 - dt_wall]), np.full(3, 0.3)
+    walled = np.array([0, 0, 0, 0, 1, 0], np.int8)
+    plane = wall_plane_coef(rho0, s, h, c["m"][0])
+    edge = wall_edge_coef(rho0, s, h, c["m"][0], plane)
+    wall_density(c["x"], lo, hi, walled, h, s, plane, edge, rho0, c["rho"])
+    c["ghost_grad"] = np.zeros_like(c["x"])
+    wall_density_gradient(c["x"], lo, hi, walled, h, s, plane, edge, rho0, c["ghost_grad"])
+    c["h"] = h
+    return c
+
+
+def conservative_residual(c, p, v_new, dt, k):
+    """r_i = rho_i + dt (sum_j m_j (v_i - v_j) . G_ij + g_i . v_i) - rho_0 - p_i / k in NumPy, with
+    G_ij = grad_i W_poly6 = -6 coef (h^2 - r^2)^2 (x_i - x_j) (pressure_conservative)."""
+    owner = np.repeat(np.arange(len(c["rho"])), np.diff(c["nbr_start"]))
+    d = c["x"][owner] - c["x"][c["nbr"]]
+    q = np.maximum(c["h"] ** 2 - (d * d).sum(1), 0.0)
+    G = -6.0 * poly6_coef(c["h"]) * (q * q)[:, None] * d
+    dv = v_new[owner] - v_new[c["nbr"]]
+    div = np.bincount(owner, weights=c["m"][c["nbr"]] * (dv * G).sum(1), minlength=len(c["rho"]))
+    return c["rho"] + dt * (div + (c["ghost_grad"] * v_new).sum(1)) - c["rho0"] - p / k
+
+
+@pytest.mark.parametrize("dt", [2e-3, 5e-3])
+def test_conservative_implicit_pressure_satisfies_its_equation(dt):
+    """The energy-conserving force's backward-Euler solve (the default): with v* + dt a(p), the exact
+    derivative of the summation density (walls' ghost density included) gives rho_0 + p / k, or
+    p = 0 where the particle expands.  The pair forces cancel, so the net pressure force on the
+    packing is the floor's push alone: sum_i m_i a_i = -sum_i m_i (p_i / rho_i^2) g_i, upwards."""
+    c = conservative_packing()
+    k, tol, n = 400.0, 1e-6, len(c["rho"])
+    assert np.abs(c["ghost_grad"][:, 2]).max() > 0 and np.abs(c["ghost_grad"][:, :2]).max() == 0
+    solver = ImplicitPressure(n, np.float64, tol, 1, 5000)
+    p, v = np.zeros(n), c["v"].copy()
+    solver.solve_conservative(c["x"], c["m"], c["rho"], v, c["phase"], c["nbr_start"], c["nbr"], c["h"] ** 2,
+                              poly6_coef(c["h"]), c["ghost_grad"], c["rho0"], k, True, dt, p)
+    assert solver.last_converged and p.max() > 100.0
+    r = conservative_residual(c, p, v, dt, k)
+    active = p > 0
+    assert np.abs(r[active]).mean() < 2 * tol * c["rho0"]
+    assert np.all(r[~active] <= 2 * tol * c["rho0"] * 50)
+    push = -(c["m"] * p / c["rho"] ** 2) @ c["ghost_grad"]
+    assert push[2] > 0.01 * (c["m"] * 9.81).sum()  # the floor holds up more than 1 % of the weight
+    np.testing.assert_allclose(c["m"] @ solver.a_p, push, rtol=1e-9, atol=1e-12 * push[2])
 
 
 def test_implicit_pressure_tends_to_the_explicit_equation_of_state_as_dt_goes_to_zero():

@@ -110,7 +110,9 @@ def test_builtin_scene_frames_unchanged(name, tmp_path):
 
 
 def update():
-    """Regenerate the stored hashes for this machine and thread count (coarse sums too)."""
+    """Regenerate the stored hashes for this machine and thread count (coarse sums too); the
+    regenerated cases' hashes of other machines are dropped (they describe the old arithmetic,
+    and those machines fall back to the coarse sums until regenerated there)."""
     import numba
 
     stored = json.loads(DATA.read_text()) if DATA.exists() else {"hashes": {}, "coarse": {}}
@@ -120,9 +122,12 @@ def update():
     for name in only or sorted(CASES):
         with tempfile.TemporaryDirectory() as tmp:
             got = run_case(name, Path(tmp))
+        for machine in stored["hashes"].values():
+            machine.pop(name, None)
         stored["hashes"].setdefault(machine_key(threads), {})[name] = {k: v[0] for k, v in got.items()}
         stored["coarse"][name] = {k: v[1] for k, v in got.items()}
         print(f"{name}: {len(got)} arrays", file=sys.stderr)
+    stored["hashes"] = {k: v for k, v in stored["hashes"].items() if v}
     DATA.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")
 
 

@@ -24,17 +24,28 @@ without fast-math kernels, 0.01-0.1 % of a spacing of initial jitter): slope
 3-4 s, float32 and float64 both level out at about +12 % / +3.5 %, with the
 99th-percentile speed still 5 mm/s (the column never comes fully to rest).
 The tolerances below (20 % and 10 %) cover that spread; a pressure force off
-by the factor 2 of the printed Müller form fails them by far.
+by the factor 2 of the printed Müller form fails them by far.  The column is
+settled with Müller's symmetric force and with the default, energy-conserving
+one (``pressure_conservative``: poly6 gradient, the walls' ghost density pushing).
 """
 
 import numpy as np
 import pytest
 from helpers import G, interior, settled_column
 
+_SETTLED = {}
 
-@pytest.fixture(scope="module")
-def column():
-    return settled_column()
+
+def settled(pressure_force):
+    """The column settled with this snow.pressure_force (once per test session)."""
+    if pressure_force not in _SETTLED:
+        _SETTLED[pressure_force] = settled_column(pressure_force=pressure_force)
+    return _SETTLED[pressure_force]
+
+
+@pytest.fixture(params=["symmetric", "conservative"])
+def column(request):
+    return settled(request.param)
 
 
 @pytest.mark.slow  # settles a column for 1.5 s
@@ -66,8 +77,10 @@ def test_pressure_is_hydrostatic(column):
 
 
 @pytest.mark.slow  # settles a column for 1.5 s
-def test_pressure_balances_gravity_on_the_packing(column):
-    """The discrete balance: slope * M = -rho_0 g within 10 %, M measured on the settled packing."""
+def test_pressure_balances_gravity_on_the_packing():
+    """The discrete balance: slope * M = -rho_0 g within 10 %, M measured on the settled packing
+    (M is the moment of the spiky gradient: Müller's force)."""
+    column = settled("symmetric")
     assert 0.85 < column.mean_moment < 1.0  # a packing of SPH particles, not a broken one
     assert column.mean_slope * column.mean_moment == pytest.approx(-column.model.sph.rho0 * G, rel=0.10)
 

@@ -423,10 +423,6 @@ def _cross_checks(cfg: dict, file: str):
     if frames > MAX_FRAMES:
         raise SceneError(file, "simulation.fps", f"{sim['fps']!r} frames/s over simulation.duration = "
                          f"{sim['duration']!r} s would write {frames:.3g} frames; at most {MAX_FRAMES} allowed")
-    if snow["pressure_force"] == "conservative" and sim["pressure_solver"] != "explicit":
-        raise SceneError(file, "snow.pressure_force", "'conservative' is not yet available with "
-                         "simulation.pressure_solver = 'implicit' (the implicit solve uses the spiky gradient); "
-                         "use the explicit solver or another pressure_force")
     visc = snow["viscosity"]
     if visc["eta_updates"] < 0:  # -1, automatic (schema): the implicit pressure's larger steps need 8
         visc["eta_updates"] = 8 if sim["pressure_solver"] == "implicit" else 0

@@ -30,14 +30,19 @@ dt -> 0 one iteration gives the explicit equation of state at the predicted
 density, i.e. the explicit scheme.  The wall ghost density (``walls_bell2005.
 wall_density``) is part of rho_i and held fixed over the step; the walls push
 through their contact springs as in the explicit scheme.
+
+``ImplicitPressure.solve_conservative`` runs the same iteration on the system of the
+energy-conserving force (``pressure_conservative``: poly6 gradient, the ghost density with
+its force), the default ``snow.pressure_force``.
 """
 
 import numpy as np
 from numba import njit, prange
 
 from . import FASTMATH, OBJECT
+from . import pressure_conservative as pc
 from .pressure_mueller2003 import pressure_gravity_acceleration
-from .sym3 import sym3_apply
+from .sym3 import sym3_apply, sym3_quad
 
 ZERO3 = np.zeros(3)
 
@@ -65,8 +70,8 @@ def pressure_system(rho, m, v, phase, minv, nbr_start, nbr, grad_w, rho0, dt, sc
             gy += wy
             gz += wz
             if phase[j] != OBJECT:
-                s2 += _quad(minv, j, wx, wy, wz) / m[j]
-        gg = _quad(minv, i, gx, gy, gz) if phase[i] != OBJECT else 0.0
+                s2 += sym3_quad(minv, j, wx, wy, wz) / m[j]
+        gg = sym3_quad(minv, i, gx, gy, gz) if phase[i] != OBJECT else 0.0
         source[i] = rho[i] * (1.0 + dt * div) - rho0
         diag[i] = inv_k + half * (gg + m[i] * s2)
 
@@ -103,13 +108,6 @@ def pressure_jacobi_sweep(rho, p, a_p, nbr_start, nbr, grad_w, source, diag, dt,
             err += abs(r)
             count += 1
     return err, count
-
-
-@njit(inline="always", cache=True)
-def _quad(minv, i, x, y, z):
-    """w . M_i w for the symmetric 3x3 M_i stored as minv[i] = (xx, xy, xz, yy, yz, zz)."""
-    return (minv[i, 0] * x * x + minv[i, 3] * y * y + minv[i, 5] * z * z
-            + 2.0 * (minv[i, 1] * x * y + minv[i, 2] * x * z + minv[i, 4] * y * z))
 
 
 @njit(cache=True)
@@ -171,7 +169,8 @@ class ImplicitPressure:
         self.last_converged = True
 
     def solve(self, rho, m, v, phase, nbr_start, nbr, grad_w, rho0, stiffness, scale, clamp, dt, p):
-        """Solve for the end-of-step pressure p [Pa] (in place; its contents are the warm start).
+        """Solve for the end-of-step pressure p [Pa] of Müller's force (in place; its contents are the
+        warm start); grad_w[k] = V_j grad W_spiky of pair k.
 
         ``self.minv`` is each particle's contact mobility M_i (identity unless
         ``contact_implicit_bell2005.implicit_contact_velocity`` wrote it this
@@ -185,15 +184,44 @@ class ImplicitPressure:
         inv_k = 1.0 / stiffness
         pressure_system(rho, m, v, phase, self.minv, nbr_start, nbr, grad_w, rho0, dt, scale, inv_k, self.source,
                         self.diag)
+
+        def acceleration(p, out):
+            pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, out)
+
+        def sweep(p, a_eff, p_new):
+            return pressure_jacobi_sweep(rho, p, a_eff, nbr_start, nbr, grad_w, self.source, self.diag, dt, inv_k,
+                                         self.OMEGA, clamp, p_new)
+
+        return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, p)
+
+    def solve_conservative(self, x, m, rho, v, phase, nbr_start, nbr, h2, poly6_coef, ghost_grad, rho0, stiffness,
+                           clamp, dt, p):
+        """As ``solve``, for the energy-conserving force of ``pressure_conservative`` (poly6 gradient,
+        ghost_grad[i] = grad_i rho_ghost [kg/m^4] of the walls)."""
+        inv_k = 1.0 / stiffness
+        pc.implicit_system(x, m, rho, v, phase, self.minv, nbr_start, nbr, h2, poly6_coef, ghost_grad, rho0, dt,
+                           inv_k, self.source, self.diag)
+
+        def acceleration(p, out):
+            pc.pressure_gravity_acceleration(x, m, rho, p, nbr_start, nbr, h2, poly6_coef, ghost_grad, ZERO3, out)
+
+        def sweep(p, a_eff, p_new):
+            return pc.implicit_jacobi_sweep(x, m, rho, p, a_eff, nbr_start, nbr, h2, poly6_coef, ghost_grad,
+                                            self.source, self.diag, dt, inv_k, self.OMEGA, clamp, p_new)
+
+        return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, p)
+
+    def _iterate(self, acceleration, sweep, v, phase, rho0, clamp, dt, p):
+        """The Jacobi iterations on the system already in source/diag: acceleration(p, out) writes the
+        pressure acceleration, sweep(p, a_eff, p_new) returns (sum |r|, active count)."""
         clamp_start(p, clamp)
         target = self.tol * rho0
         it = 0
         err = np.inf
         while it < self.max_iter:
-            pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, self.a_p)
+            acceleration(p, self.a_p)
             effective_acceleration(self.a_p, self.minv, phase, self.a_eff)
-            err_sum, count = pressure_jacobi_sweep(rho, p, self.a_eff, nbr_start, nbr, grad_w, self.source,
-                                                   self.diag, dt, inv_k, self.OMEGA, clamp, self.p_new)
+            err_sum, count = sweep(p, self.a_eff, self.p_new)
             p[:] = self.p_new
             it += 1
             err = err_sum / count if count > 0 else 0.0
@@ -202,7 +230,7 @@ class ImplicitPressure:
         self.last_iterations = it
         self.last_error = err / rho0
         self.last_converged = bool(err <= target)
-        pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, self.a_p)
+        acceleration(p, self.a_p)
         effective_acceleration(self.a_p, self.minv, phase, self.a_eff)
         integ_add(v, self.a_eff, dt)
         return it

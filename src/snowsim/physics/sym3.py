@@ -25,6 +25,13 @@ def sym3_apply(s, i, x, y, z):
 
 
 @njit(inline="always", cache=True)
+def sym3_quad(s, i, x, y, z):
+    """w . s[i] w for the symmetric matrix s[i] (row i of an (n, 6) array) and w = (x, y, z)."""
+    return (s[i, 0] * x * x + s[i, 3] * y * y + s[i, 5] * z * z
+            + 2.0 * (s[i, 1] * x * y + s[i, 2] * x * z + s[i, 4] * y * z))
+
+
+@njit(inline="always", cache=True)
 def store6(s, i, e):
     """s[i, :] = the six numbers e."""
     s[i, 0] = e[0]

@@ -125,17 +125,18 @@ def _ghost_planes_slope(d, h, spacing):
 
 
 @njit(parallel=True, cache=True)
-def wall_pressure_acceleration(x, rho, p, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, acc):
-    """acc[i] -= (p_i / rho_i^2) grad_i rho_ghost(x_i) [m/s^2]: the pressure push of the walls that
-    makes ``wall_density`` part of a conserved energy (``pressure_conservative``).
+def wall_density_gradient(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, grad):
+    """grad[i] = grad_i rho_ghost(x_i) [kg/m^4] (overwrites grad): the slope of ``wall_density``, whose
+    pressure push makes the ghost density part of a conserved energy (``pressure_conservative``).
 
     rho_ghost = rho_0 (s1 - gamma s2), s1 = sum_k f_k, s2 = sum_{k<l} f_k f_l (``wall_density``), so
     d rho_ghost / d f_k = rho_0 (1 - gamma (s1 - f_k)), and f_k depends on the distance d_k to wall
-    k (d_k = x_a - lo_a or hi_a - x_a).  Nothing where the ghost density is clamped at 0.
+    k (d_k = x_a - lo_a or hi_a - x_a).  Zero where the ghost density is 0 or clamped at 0.
     """
     for i in prange(x.shape[0]):
-        if p[i] == 0.0:
-            continue
+        grad[i, 0] = 0.0
+        grad[i, 1] = 0.0
+        grad[i, 2] = 0.0
         f0 = f1 = f2 = f3 = f4 = f5 = 0.0
         g0 = g1 = g2 = g3 = g4 = g5 = 0.0
         for face in range(6):
@@ -165,10 +166,9 @@ def wall_pressure_acceleration(x, rho, p, lo, hi, walled, h, spacing, plane_coef
               + f3 * (f4 + f5) + f4 * f5)
         if s1 - edge_coef * s2 <= 0.0:
             continue
-        c = p[i] / (rho[i] * rho[i]) * rho0
-        acc[i, 0] -= c * ((1.0 - edge_coef * (s1 - f0)) * g0 + (1.0 - edge_coef * (s1 - f1)) * g1)
-        acc[i, 1] -= c * ((1.0 - edge_coef * (s1 - f2)) * g2 + (1.0 - edge_coef * (s1 - f3)) * g3)
-        acc[i, 2] -= c * ((1.0 - edge_coef * (s1 - f4)) * g4 + (1.0 - edge_coef * (s1 - f5)) * g5)
+        grad[i, 0] = rho0 * ((1.0 - edge_coef * (s1 - f0)) * g0 + (1.0 - edge_coef * (s1 - f1)) * g1)
+        grad[i, 1] = rho0 * ((1.0 - edge_coef * (s1 - f2)) * g2 + (1.0 - edge_coef * (s1 - f3)) * g3)
+        grad[i, 2] = rho0 * ((1.0 - edge_coef * (s1 - f4)) * g4 + (1.0 - edge_coef * (s1 - f5)) * g5)
 
 
 @njit(cache=True)

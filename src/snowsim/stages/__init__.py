@@ -27,6 +27,7 @@ from .pressure import (
     EquationOfState,
     Gravity,
     ImplicitPressureSolve,
+    ImplicitPressureSolveConservative,
     PressureGravity,
     PressureGravityConservative,
 )
@@ -35,7 +36,8 @@ from .sph import CellSort, PairGradients
 from .viscosity import ExplicitViscosity, ImplicitViscositySolve, ViscosityFromVelocity, YieldLaw
 
 __all__ = ["ContactLinearisation", "SimulationError", "Stage", "StepData", "StepStats", "TimeStep", "build",
-           "CONTACT_SOLVERS", "PRESSURE_FORCES", "PRESSURE_SOLVERS", "VISCOSITY_INTEGRATIONS"]
+           "CONTACT_SOLVERS", "IMPLICIT_PRESSURE_FORCES", "PRESSURE_FORCES", "PRESSURE_SOLVERS",
+           "VISCOSITY_INTEGRATIONS"]
 
 
 class Plan:
@@ -57,8 +59,13 @@ def _explicit_pressure(model, plan: Plan):
     return [PRESSURE_FORCES[model.pressure.form](model.sph, model.pressure, model.time)]
 
 
+IMPLICIT_PRESSURE_FORCES = {"symmetric": ImplicitPressureSolve, "mueller2003": ImplicitPressureSolve,
+                            "conservative": ImplicitPressureSolveConservative}
+"""snow.pressure_force -> the implicit pressure's solve stage."""
+
+
 def _implicit_pressure(model, plan: Plan):
-    plan.solves.append(("pressure", ImplicitPressureSolve(model.sph, model.pressure)))
+    plan.solves.append(("pressure", IMPLICIT_PRESSURE_FORCES[model.pressure.form](model.sph, model.pressure)))
     return [Gravity(model.sph, model.pressure, model.time)]
 
 

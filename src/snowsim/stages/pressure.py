@@ -13,11 +13,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..physics import pressure_conservative as pc
 from ..physics import pressure_implicit_euler as pie
 from ..physics import pressure_mueller2003 as pm
 from ..physics.integrator_symplectic_euler import add_into
-from ..physics.walls_bell2005 import wall_density, wall_edge_coef, wall_plane_coef, wall_pressure_acceleration
+from ..physics.walls_bell2005 import wall_density, wall_density_gradient, wall_edge_coef, wall_plane_coef
 from ..state import FieldSpec
 from .base import Stage, StepData
 from .integrator import TimeStepParams
@@ -108,14 +110,22 @@ class PressureGravity(Stage):
 
 class PressureGravityConservative(PressureGravity):
     """acc = the energy-conserving pressure force / rho + g (``physics.pressure_conservative``), the
-    walls' ghost density with its force (``walls_bell2005.wall_pressure_acceleration``)."""
+    walls' ghost density with its force (``walls_bell2005.wall_density_gradient``)."""
+
+    def allocate(self, n, real):
+        self.ghost_grad = np.zeros((n, 3), dtype=real)
 
     def apply(self, state, step: StepData):
-        sph, pr = self.sph, self.pr
+        sph = self.sph
+        _ghost_gradient(state.x, sph, self.pr, self.ghost_grad)
         pc.pressure_gravity_acceleration(state.x, state.m, state.rho, state.p, step.nbr_start, step.nbr,
-                                         sph.h * sph.h, sph.poly6_coef, sph.gravity, state.acc)
-        wall_pressure_acceleration(state.x, state.rho, state.p, sph.lo, sph.hi, sph.walled, sph.h, sph.spacing,
-                                   pr.wall_plane_coef, pr.wall_edge_coef, sph.rho0, state.acc)
+                                         sph.h * sph.h, sph.poly6_coef, self.ghost_grad, sph.gravity, state.acc)
+
+
+def _ghost_gradient(x, sph: SPHParams, pr: PressureParams, out):
+    """out[i] = grad_i rho_ghost(x_i) [kg/m^4] of the walls (``walls_bell2005.wall_density_gradient``)."""
+    wall_density_gradient(x, sph.lo, sph.hi, sph.walled, sph.h, sph.spacing, pr.wall_plane_coef, pr.wall_edge_coef,
+                          sph.rho0, out)
 
 
 class Gravity(Stage):
@@ -157,7 +167,29 @@ class ImplicitPressureSolve(Stage):
         it = self.solver.solve(state.rho, state.m, step.v_star, state.phase, step.nbr_start, step.nbr, step.grad_w,
                                self.sph.rho0, pr.stiffness, pr.scale, pr.clamp_negative, step.dt, state.p)
         add_into(state.acc, self.solver.a_p)  # the full acceleration (object rows: the force on the body)
+        self._count(step, it)
+
+    def _count(self, step: StepData, it: int):
         s = step.stats
         s.pressure_iterations += it
         s.pressure_iterations_max = max(s.pressure_iterations_max, it)
         s.pressure_unconverged += 0 if self.solver.last_converged else 1
+
+
+class ImplicitPressureSolveConservative(ImplicitPressureSolve):
+    """The backward-Euler solve of the energy-conserving force (``physics.pressure_conservative``):
+    poly6 gradient, and the walls' ghost density with its force."""
+
+    def allocate(self, n, real):
+        super().allocate(n, real)
+        self.ghost_grad = np.zeros((n, 3), dtype=real)
+
+    def apply(self, state, step: StepData):
+        self.solver.minv = step.contacts.minv if step.contacts is not None else self._identity
+        sph, pr = self.sph, self.pr
+        _ghost_gradient(state.x, sph, pr, self.ghost_grad)
+        it = self.solver.solve_conservative(state.x, state.m, state.rho, step.v_star, state.phase, step.nbr_start,
+                                            step.nbr, sph.h * sph.h, sph.poly6_coef, self.ghost_grad, sph.rho0,
+                                            pr.stiffness, pr.clamp_negative, step.dt, state.p)
+        add_into(state.acc, self.solver.a_p)
+        self._count(step, it)
