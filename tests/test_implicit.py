@@ -17,6 +17,7 @@ from snowsim.physics import OBJECT, SNOW
 from snowsim.physics.contact_implicit_bell2005 import implicit_contact_reaction, implicit_contact_velocity
 from snowsim.physics.coupling_bell2005 import coupling_forces
 from snowsim.physics.neighbours_grid import NeighbourGrid
+from snowsim.physics.pressure_conservative import pair_mass_gradients
 from snowsim.physics.pressure_implicit_euler import ImplicitPressure
 from snowsim.physics.pressure_mueller2003 import density_summation
 from snowsim.physics.sph_kernels_mueller2003 import pair_gradients, poly6_coef, spiky_grad_coef
@@ -245,8 +246,10 @@ def test_conservative_implicit_pressure_satisfies_its_equation(dt):
     assert np.abs(c["ghost_grad"][:, 2]).max() > 0 and np.abs(c["ghost_grad"][:, :2]).max() == 0
     solver = ImplicitPressure(n, np.float64, tol, 1, 5000)
     p, v = np.zeros(n), c["v"].copy()
-    solver.solve_conservative(c["x"], c["m"], c["rho"], v, c["phase"], c["nbr_start"], c["nbr"], c["h"] ** 2,
-                              poly6_coef(c["h"]), c["ghost_grad"], c["rho0"], k, True, dt, p)
+    mgrad = np.zeros((len(c["nbr"]), 3))
+    pair_mass_gradients(c["x"], c["m"], c["nbr_start"], c["nbr"], c["h"] ** 2, poly6_coef(c["h"]), mgrad)
+    solver.solve_conservative(c["m"], c["rho"], v, c["phase"], c["nbr_start"], c["nbr"], mgrad, c["ghost_grad"],
+                              c["rho0"], k, True, dt, p)
     assert solver.last_converged and p.max() > 100.0
     r = conservative_residual(c, p, v, dt, k)
     active = p > 0

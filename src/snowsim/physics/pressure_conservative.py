@@ -46,50 +46,57 @@ from .sym3 import sym3_quad
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def pressure_gravity_acceleration(x, m, rho, p, nbr_start, nbr, h2, poly6_coef, ghost_grad, gravity, acc):
-    """acc[i] = - sum_j m_j (q_i + q_j) grad_i W_poly6 - q_i g_i + g [m/s^2] (overwrites acc),
-    q = p / rho^2 [m^5/(kg s^2)], g_i = ghost_grad[i] = grad_i rho_ghost (``walls_bell2005.wall_density_gradient``).
+def pair_mass_gradients(x, m, nbr_start, nbr, h2, poly6_coef, mgrad):
+    """mgrad[k] = m_j G_ij = m_j grad_i W_poly6(x_i - x_j) for neighbour pair k = (i, j) [kg/m^4];
+    grad_i W_poly6 = -6 coef (h^2 - r^2)^2 (x_i - x_j) for r < h, else 0 (and 0 for j = i).
 
-    grad_i W_poly6(r) = -6 coef (h^2 - r^2)^2 (x_i - x_j) for r < h.
+    Computed once per step and read by the force and the implicit solve's every sweep.
     """
+    c6 = 6.0 * poly6_coef
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            d = h2 - (dx * dx + dy * dy + dz * dz)
+            c = -c6 * m[j] * d * d if d > 0.0 else 0.0
+            mgrad[k, 0] = c * dx
+            mgrad[k, 1] = c * dy
+            mgrad[k, 2] = c * dz
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def pressure_gravity_acceleration(rho, p, nbr_start, nbr, mgrad, ghost_grad, gravity, acc):
+    """acc[i] = - sum_j (q_i + q_j) m_j G_ij - q_i g_i + g [m/s^2] (overwrites acc), q = p / rho^2
+    [m^5/(kg s^2)], mgrad[k] = m_j G_ij (``pair_mass_gradients``), g_i = ghost_grad[i] = grad_i
+    rho_ghost (``walls_bell2005.wall_density_gradient``)."""
+    for i in prange(rho.shape[0]):
         qi = p[i] / (rho[i] * rho[i])
         fx = 0.0
         fy = 0.0
         fz = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if j == i:
-                continue
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
-            dz = zi - x[j, 2]
-            d = h2 - (dx * dx + dy * dy + dz * dz)
-            if d <= 0.0:
-                continue
-            # - m_j (q_i + q_j) grad W = + 6 coef m_j (q_i + q_j) d^2 (x_i - x_j)
-            c = 6.0 * poly6_coef * m[j] * (qi + p[j] / (rho[j] * rho[j])) * d * d
-            fx += c * dx
-            fy += c * dy
-            fz += c * dz
+            c = qi + p[j] / (rho[j] * rho[j])
+            fx -= c * mgrad[k, 0]
+            fy -= c * mgrad[k, 1]
+            fz -= c * mgrad[k, 2]
         acc[i, 0] = fx - qi * ghost_grad[i, 0] + gravity[0]
         acc[i, 1] = fy - qi * ghost_grad[i, 1] + gravity[1]
         acc[i, 2] = fz - qi * ghost_grad[i, 2] + gravity[2]
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def implicit_system(x, m, rho, v, phase, minv, nbr_start, nbr, h2, poly6_coef, ghost_grad, rho0, dt, inv_k,
-                    source, diag):
+def implicit_system(m, rho, v, phase, minv, nbr_start, nbr, mgrad, ghost_grad, rho0, dt, inv_k, source, diag):
     """source[i] = rho_i + dt (sum_j m_j (v_i - v_j) . G_ij + g_i . v_i) - rho_0 [kg/m^3];
     diag[i] = d_i [kg/(m^3 Pa)] (module docstring).
 
     v: the velocity after every force but pressure; minv: per-particle contact mobility
     (symmetric 3x3 as xx, xy, xz, yy, yz, zz; ``pressure_implicit_euler.ImplicitPressure.solve``).
     """
-    c6 = 6.0 * poly6_coef
-    for i in prange(x.shape[0]):
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+    for i in prange(rho.shape[0]):
         vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
         gx, gy, gz = ghost_grad[i, 0], ghost_grad[i, 1], ghost_grad[i, 2]
         div = vx * gx + vy * gy + vz * gz
@@ -97,30 +104,21 @@ def implicit_system(x, m, rho, v, phase, minv, nbr_start, nbr, h2, poly6_coef, g
         s2 = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if j == i:
-                continue
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
-            dz = zi - x[j, 2]
-            d = h2 - (dx * dx + dy * dy + dz * dz)
-            if d <= 0.0:
-                continue
-            c = -c6 * d * d  # G_ij = c (x_i - x_j)
-            wx, wy, wz = c * dx, c * dy, c * dz
-            div += m[j] * ((vx - v[j, 0]) * wx + (vy - v[j, 1]) * wy + (vz - v[j, 2]) * wz)
-            sx += m[j] * wx
-            sy += m[j] * wy
-            sz += m[j] * wz
+            wx, wy, wz = mgrad[k, 0], mgrad[k, 1], mgrad[k, 2]
+            div += (vx - v[j, 0]) * wx + (vy - v[j, 1]) * wy + (vz - v[j, 2]) * wz
+            sx += wx
+            sy += wy
+            sz += wz
             if phase[j] != OBJECT:
-                s2 += m[j] * sym3_quad(minv, j, wx, wy, wz)
+                s2 += sym3_quad(minv, j, wx, wy, wz) / m[j]  # m_j G . M_j G
         ss = sym3_quad(minv, i, sx, sy, sz) if phase[i] != OBJECT else 0.0
         source[i] = rho[i] + dt * div - rho0
         diag[i] = inv_k + (dt / rho[i]) ** 2 * (ss + m[i] * s2)
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def implicit_jacobi_sweep(x, m, rho, p, a_p, nbr_start, nbr, h2, poly6_coef, ghost_grad, source, diag, dt, inv_k,
-                          omega, clamp, p_new):
+def implicit_jacobi_sweep(rho, p, a_p, nbr_start, nbr, mgrad, ghost_grad, source, diag, dt, inv_k, omega, clamp,
+                          p_new):
     """One relaxed Jacobi sweep; returns (sum of |r_i| over active particles, active count).
 
     a_p: the velocity change per dt that p causes, M_i a_i(p), 0 on object particles.
@@ -128,25 +126,15 @@ def implicit_jacobi_sweep(x, m, rho, p, a_p, nbr_start, nbr, h2, poly6_coef, gho
     p_new_i = p_i + omega r_i / d_i, clamped at 0 when ``clamp`` (a particle clamped at 0 with
     r_i <= 0 is expanding and not active), as ``pressure_implicit_euler.pressure_jacobi_sweep``.
     """
-    c6 = 6.0 * poly6_coef
     dt2 = dt * dt
     err = 0.0
     count = 0
-    for i in prange(x.shape[0]):
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+    for i in prange(rho.shape[0]):
         ax, ay, az = a_p[i, 0], a_p[i, 1], a_p[i, 2]
         s = ax * ghost_grad[i, 0] + ay * ghost_grad[i, 1] + az * ghost_grad[i, 2]
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
-            if j == i:
-                continue
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
-            dz = zi - x[j, 2]
-            d = h2 - (dx * dx + dy * dy + dz * dz)
-            if d <= 0.0:
-                continue
-            s -= c6 * m[j] * d * d * ((ax - a_p[j, 0]) * dx + (ay - a_p[j, 1]) * dy + (az - a_p[j, 2]) * dz)
+            s += (ax - a_p[j, 0]) * mgrad[k, 0] + (ay - a_p[j, 1]) * mgrad[k, 1] + (az - a_p[j, 2]) * mgrad[k, 2]
         r = source[i] + dt2 * s - p[i] * inv_k
         pn = p[i] + omega * r / diag[i]
         active = 1

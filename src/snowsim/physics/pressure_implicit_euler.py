@@ -194,20 +194,20 @@ class ImplicitPressure:
 
         return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, p)
 
-    def solve_conservative(self, x, m, rho, v, phase, nbr_start, nbr, h2, poly6_coef, ghost_grad, rho0, stiffness,
-                           clamp, dt, p):
-        """As ``solve``, for the energy-conserving force of ``pressure_conservative`` (poly6 gradient,
-        ghost_grad[i] = grad_i rho_ghost [kg/m^4] of the walls)."""
+    def solve_conservative(self, m, rho, v, phase, nbr_start, nbr, mgrad, ghost_grad, rho0, stiffness, clamp, dt, p):
+        """As ``solve``, for the energy-conserving force of ``pressure_conservative``: mgrad[k] = m_j
+        grad_i W_poly6 of pair k (``pair_mass_gradients``), ghost_grad[i] = grad_i rho_ghost [kg/m^4]
+        of the walls."""
         inv_k = 1.0 / stiffness
-        pc.implicit_system(x, m, rho, v, phase, self.minv, nbr_start, nbr, h2, poly6_coef, ghost_grad, rho0, dt,
-                           inv_k, self.source, self.diag)
+        pc.implicit_system(m, rho, v, phase, self.minv, nbr_start, nbr, mgrad, ghost_grad, rho0, dt, inv_k,
+                           self.source, self.diag)
 
         def acceleration(p, out):
-            pc.pressure_gravity_acceleration(x, m, rho, p, nbr_start, nbr, h2, poly6_coef, ghost_grad, ZERO3, out)
+            pc.pressure_gravity_acceleration(rho, p, nbr_start, nbr, mgrad, ghost_grad, ZERO3, out)
 
         def sweep(p, a_eff, p_new):
-            return pc.implicit_jacobi_sweep(x, m, rho, p, a_eff, nbr_start, nbr, h2, poly6_coef, ghost_grad,
-                                            self.source, self.diag, dt, inv_k, self.OMEGA, clamp, p_new)
+            return pc.implicit_jacobi_sweep(rho, p, a_eff, nbr_start, nbr, mgrad, ghost_grad, self.source, self.diag,
+                                            dt, inv_k, self.OMEGA, clamp, p_new)
 
         return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, p)
 

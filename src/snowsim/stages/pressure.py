@@ -113,19 +113,33 @@ class PressureGravityConservative(PressureGravity):
     walls' ghost density with its force (``walls_bell2005.wall_density_gradient``)."""
 
     def allocate(self, n, real):
-        self.ghost_grad = np.zeros((n, 3), dtype=real)
+        self.grads = ConservativeGradients(n, real)
 
     def apply(self, state, step: StepData):
-        sph = self.sph
-        _ghost_gradient(state.x, sph, self.pr, self.ghost_grad)
-        pc.pressure_gravity_acceleration(state.x, state.m, state.rho, state.p, step.nbr_start, step.nbr,
-                                         sph.h * sph.h, sph.poly6_coef, self.ghost_grad, sph.gravity, state.acc)
+        g = self.grads.compute(state, step, self.sph, self.pr)
+        pc.pressure_gravity_acceleration(state.rho, state.p, step.nbr_start, step.nbr, g.mgrad, g.ghost_grad,
+                                         self.sph.gravity, state.acc)
 
 
-def _ghost_gradient(x, sph: SPHParams, pr: PressureParams, out):
-    """out[i] = grad_i rho_ghost(x_i) [kg/m^4] of the walls (``walls_bell2005.wall_density_gradient``)."""
-    wall_density_gradient(x, sph.lo, sph.hi, sph.walled, sph.h, sph.spacing, pr.wall_plane_coef, pr.wall_edge_coef,
-                          sph.rho0, out)
+class ConservativeGradients:
+    """The energy-conserving force's gradients of a step: ``mgrad`` [kg/m^4], m_j grad_i W_poly6 per
+    neighbour pair (``pressure_conservative.pair_mass_gradients``; grows with the neighbour list),
+    and ``ghost_grad`` [kg/m^4], grad_i rho_ghost of the walls per particle
+    (``walls_bell2005.wall_density_gradient``)."""
+
+    def __init__(self, n, real):
+        self._mgrad = np.zeros((40 * n, 3), dtype=real)
+        self.ghost_grad = np.zeros((n, 3), dtype=real)
+
+    def compute(self, state, step: StepData, sph: SPHParams, pr: PressureParams) -> ConservativeGradients:
+        pairs = step.nbr.shape[0]
+        if self._mgrad.shape[0] < pairs:
+            self._mgrad = np.zeros((pairs, 3), dtype=self._mgrad.dtype)
+        self.mgrad = self._mgrad
+        pc.pair_mass_gradients(state.x, state.m, step.nbr_start, step.nbr, sph.h * sph.h, sph.poly6_coef, self.mgrad)
+        wall_density_gradient(state.x, sph.lo, sph.hi, sph.walled, sph.h, sph.spacing, pr.wall_plane_coef,
+                              pr.wall_edge_coef, sph.rho0, self.ghost_grad)
+        return self
 
 
 class Gravity(Stage):
@@ -182,14 +196,14 @@ class ImplicitPressureSolveConservative(ImplicitPressureSolve):
 
     def allocate(self, n, real):
         super().allocate(n, real)
-        self.ghost_grad = np.zeros((n, 3), dtype=real)
+        self.grads = ConservativeGradients(n, real)
 
     def apply(self, state, step: StepData):
         self.solver.minv = step.contacts.minv if step.contacts is not None else self._identity
-        sph, pr = self.sph, self.pr
-        _ghost_gradient(state.x, sph, pr, self.ghost_grad)
-        it = self.solver.solve_conservative(state.x, state.m, state.rho, step.v_star, state.phase, step.nbr_start,
-                                            step.nbr, sph.h * sph.h, sph.poly6_coef, self.ghost_grad, sph.rho0,
-                                            pr.stiffness, pr.clamp_negative, step.dt, state.p)
+        pr = self.pr
+        g = self.grads.compute(state, step, self.sph, pr)
+        it = self.solver.solve_conservative(state.m, state.rho, step.v_star, state.phase, step.nbr_start, step.nbr,
+                                            g.mgrad, g.ghost_grad, self.sph.rho0, pr.stiffness, pr.clamp_negative,
+                                            step.dt, state.p)
         add_into(state.acc, self.solver.a_p)
         self._count(step, it)
