@@ -341,8 +341,9 @@ def test_carried_eta_travels_with_its_particle_and_is_the_yield_law_of_its_veloc
     g[st.id] = gradv
     g = g.astype(np.float64)
     d = np.stack([2 * g[:, 0], 2 * g[:, 4], 2 * g[:, 8], g[:, 1] + g[:, 3], g[:, 2] + g[:, 6], g[:, 5] + g[:, 7]], 1)
-    gamma = np.sqrt(0.5 * ((d[:, :3] ** 2).sum(1) + 2 * (d[:, 3:] ** 2).sum(1)))
+    tr = d[:, :3].sum(1)  # the deviatoric shear rate (viscosity_herschel_bulkley.shear_rate)
+    gamma = np.sqrt(0.5 * ((d[:, :3] ** 2).sum(1) + 2 * (d[:, 3:] ** 2).sum(1) - tr * tr / 3))
     snow = st.by_id("phase") == snowsim.physics.SNOW
-    assert gamma[snow].max() > 0.1  # the snow is flowing (the yield-stress transition is near 1 / m = 0.01 / s)
+    assert gamma[snow].max() > 0.05  # the snow is flowing (the yield-stress transition is near 1 / m = 0.01 / s)
     stress_error = np.abs(carried - st.by_id("eta"))[snow] * gamma[snow]
     assert stress_error.max() < 0.02 * visc.yield_stress

@@ -64,3 +64,22 @@ def test_paper_yield_model_flows_below_yield(make_scene):
     its centre of mass drops, while the regularised default keeps it (test above)."""
     sim, x0 = run_block(make_scene, 2000.0, model="paper", t=0.3)
     assert sim.state.x[:, 2].mean() < 0.8 * x0[:, 2].mean()
+
+
+def test_shear_rate_is_the_deviatoric_von_mises_rate():
+    """gamma = sqrt(D':D' / 2), D = G + G^T, D' = D - tr(D) I / 3 (viscosity_herschel_bulkley.shear_rate).
+    Closed forms: simple shear v_x = s y gives gamma = s; a uniform dilatation G = e I (the weakly
+    compressible snow's acoustic breathing) gives 0, and added to a shear leaves it unchanged;
+    uniaxial extension G = diag(e, -e/2, -e/2) gives sqrt(3) e."""
+    from snowsim.physics.viscosity_herschel_bulkley import shear_rate
+
+    def rate(g):
+        return shear_rate(np.asarray(g, dtype=np.float64).reshape(9))
+
+    s, e = 0.7, 0.3
+    shear = np.zeros((3, 3))
+    shear[0, 1] = s  # G_ab = d v_a / d x_b: v_x = s y
+    assert rate(shear) == pytest.approx(s, rel=1e-12)
+    assert rate(e * np.eye(3)) == pytest.approx(0.0, abs=1e-12)
+    assert rate(shear + e * np.eye(3)) == pytest.approx(s, rel=1e-12)
+    assert rate(np.diag([e, -e / 2, -e / 2])) == pytest.approx(np.sqrt(3) * e, rel=1e-12)

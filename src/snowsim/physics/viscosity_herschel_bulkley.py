@@ -101,10 +101,15 @@ def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
 
 @njit(inline="always", cache=True)
 def shear_rate(g):
-    """gamma = sqrt(D:D / 2) with D = G + G^T, for one flattened 3x3 G [1/s]."""
-    dxx = 2.0 * g[0]
-    dyy = 2.0 * g[4]
-    dzz = 2.0 * g[8]
+    """gamma = sqrt(D':D' / 2) with D = G + G^T and D' = D - tr(D) I / 3 its deviatoric part, for one
+    flattened 3x3 G [1/s]: the von Mises measure of the shear rate (docs/physics.md, "Stress
+    convention").  The volumetric rate tr(D) / 2 = div v is left out: the weakly compressible
+    snow's acoustic breathing is not shear and must not yield it (with the full D a Bingham block
+    crept, the faster the finer the particles)."""
+    third = (g[0] + g[4] + g[8]) * (2.0 / 3.0)  # tr(D) / 3
+    dxx = 2.0 * g[0] - third
+    dyy = 2.0 * g[4] - third
+    dzz = 2.0 * g[8] - third
     dxy = g[1] + g[3]
     dxz = g[2] + g[6]
     dyz = g[5] + g[7]
