@@ -42,6 +42,7 @@ pressure does not change).
 from numba import njit, prange
 
 from . import FASTMATH, OBJECT
+from .jacobi_projected import projected_update
 from .sym3 import sym3_quad
 
 
@@ -136,13 +137,7 @@ def implicit_jacobi_sweep(rho, p, a_p, nbr_start, nbr, mgrad, ghost_grad, source
             j = nbr[k]
             s += (ax - a_p[j, 0]) * mgrad[k, 0] + (ay - a_p[j, 1]) * mgrad[k, 1] + (az - a_p[j, 2]) * mgrad[k, 2]
         r = source[i] + dt2 * s - p[i] * inv_k
-        pn = p[i] + omega * r / diag[i]
-        active = 1
-        if clamp and pn <= 0.0:
-            pn = 0.0
-            if r <= 0.0:
-                active = 0
-        p_new[i] = pn
+        p_new[i], active = projected_update(p[i], r, diag[i], omega, clamp)
         if active == 1:
             err += abs(r)
             count += 1

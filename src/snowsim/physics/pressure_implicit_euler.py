@@ -41,6 +41,7 @@ from numba import njit, prange
 
 from . import FASTMATH, OBJECT
 from . import pressure_conservative as pc
+from .jacobi_projected import projected_update
 from .pressure_mueller2003 import pressure_gravity_acceleration
 from .sym3 import sym3_apply, sym3_quad
 
@@ -97,13 +98,7 @@ def pressure_jacobi_sweep(rho, p, a_p, nbr_start, nbr, grad_w, source, diag, dt,
             j = nbr[k]
             d += (ax - a_p[j, 0]) * grad_w[k, 0] + (ay - a_p[j, 1]) * grad_w[k, 1] + (az - a_p[j, 2]) * grad_w[k, 2]
         r = source[i] + dt2 * rho[i] * d - p[i] * inv_k
-        pn = p[i] + omega * r / diag[i]
-        active = 1
-        if clamp and pn <= 0.0:
-            pn = 0.0
-            if r <= 0.0:
-                active = 0
-        p_new[i] = pn
+        p_new[i], active = projected_update(p[i], r, diag[i], omega, clamp)
         if active == 1:
             err += abs(r)
             count += 1
