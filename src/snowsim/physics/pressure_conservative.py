@@ -42,7 +42,7 @@ pressure does not change).
 from numba import njit, prange
 
 from . import FASTMATH, OBJECT
-from .jacobi_projected import projected_update
+from .pressure_implicit_common import pair_sums, projected_update
 from .sym3 import sym3_quad
 
 
@@ -98,20 +98,9 @@ def implicit_system(m, rho, v, phase, minv, nbr_start, nbr, mgrad, ghost_grad, r
     (symmetric 3x3 as xx, xy, xz, yy, yz, zz; ``pressure_implicit_euler.ImplicitPressure.solve``).
     """
     for i in prange(rho.shape[0]):
-        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
         gx, gy, gz = ghost_grad[i, 0], ghost_grad[i, 1], ghost_grad[i, 2]
-        div = vx * gx + vy * gy + vz * gz
-        sx, sy, sz = gx, gy, gz
-        s2 = 0.0
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            j = nbr[k]
-            wx, wy, wz = mgrad[k, 0], mgrad[k, 1], mgrad[k, 2]
-            div += (vx - v[j, 0]) * wx + (vy - v[j, 1]) * wy + (vz - v[j, 2]) * wz
-            sx += wx
-            sy += wy
-            sz += wz
-            if phase[j] != OBJECT:
-                s2 += sym3_quad(minv, j, wx, wy, wz) / m[j]  # m_j G . M_j G
+        div, sx, sy, sz, s2 = pair_sums(i, v, m, phase, minv, nbr_start, nbr, mgrad,  # s2: m_j G . M_j G
+                                        v[i, 0] * gx + v[i, 1] * gy + v[i, 2] * gz, gx, gy, gz)
         ss = sym3_quad(minv, i, sx, sy, sz) if phase[i] != OBJECT else 0.0
         source[i] = rho[i] + dt * div - rho0
         diag[i] = inv_k + (dt / rho[i]) ** 2 * (ss + m[i] * s2)

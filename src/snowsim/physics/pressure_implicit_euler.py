@@ -41,7 +41,7 @@ from numba import njit, prange
 
 from . import FASTMATH, OBJECT
 from . import pressure_conservative as pc
-from .jacobi_projected import projected_update
+from .pressure_implicit_common import pair_sums, projected_update
 from .pressure_mueller2003 import pressure_gravity_acceleration
 from .sym3 import sym3_apply, sym3_quad
 
@@ -57,21 +57,7 @@ def pressure_system(rho, m, v, phase, minv, nbr_start, nbr, grad_w, rho0, dt, sc
     """
     half = 0.5 * scale * dt * dt
     for i in prange(rho.shape[0]):
-        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
-        div = 0.0
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
-        s2 = 0.0
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            j = nbr[k]
-            wx, wy, wz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]
-            div += (vx - v[j, 0]) * wx + (vy - v[j, 1]) * wy + (vz - v[j, 2]) * wz
-            gx += wx
-            gy += wy
-            gz += wz
-            if phase[j] != OBJECT:
-                s2 += sym3_quad(minv, j, wx, wy, wz) / m[j]
+        div, gx, gy, gz, s2 = pair_sums(i, v, m, phase, minv, nbr_start, nbr, grad_w, 0.0, 0.0, 0.0, 0.0)
         gg = sym3_quad(minv, i, gx, gy, gz) if phase[i] != OBJECT else 0.0
         source[i] = rho[i] * (1.0 + dt * div) - rho0
         diag[i] = inv_k + half * (gg + m[i] * s2)
