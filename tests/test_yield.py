@@ -83,3 +83,56 @@ def test_shear_rate_is_the_deviatoric_von_mises_rate():
     assert rate(e * np.eye(3)) == pytest.approx(0.0, abs=1e-12)
     assert rate(shear + e * np.eye(3)) == pytest.approx(s, rel=1e-12)
     assert rate(np.diag([e, -e / 2, -e / 2])) == pytest.approx(np.sqrt(3) * e, rel=1e-12)
+
+
+def test_kernel_average_keeps_a_constant_gradient_and_cancels_noise():
+    """hb.kernel_average_gradient is a Shepard average: a constant velocity gradient G0 comes back
+    exactly; G0 plus independent noise per particle comes back with the noise reduced, so its shear
+    rate is close to that of G0, where the particles' own rates are inflated by the noise."""
+    from snowsim.physics.neighbours_grid import NeighbourGrid
+    from snowsim.physics.viscosity_herschel_bulkley import kernel_average_gradient, shear_rate
+
+    rng = np.random.default_rng(3)
+    s, h = 0.01, 0.02
+    g = np.arange(10) * s
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) + rng.normal(0, 0.05 * s, (1000, 3)) + 0.05
+    grid = NeighbourGrid(np.zeros(3), np.full(3, 0.2), h, len(x), np.float64)
+    x = x[grid.sort(x)]
+    nbr_start, nbr = grid.build(x)
+    phase = np.zeros(len(x), np.int8)
+    g0 = np.zeros(9)
+    g0[1] = 0.5  # simple shear, gamma = 0.5 / s
+    out = np.zeros((len(x), 9))
+    kernel_average_gradient(x, phase, nbr_start, nbr, h * h, np.tile(g0, (len(x), 1)), out)
+    np.testing.assert_allclose(out, np.tile(g0, (len(x), 1)), rtol=1e-12, atol=1e-14)
+    noisy = g0 + rng.normal(0, 0.5, (len(x), 9))  # noise as large as the mean flow
+    kernel_average_gradient(x, phase, nbr_start, nbr, h * h, noisy, out)
+    raw = np.array([shear_rate(r) for r in noisy])
+    avg = np.array([shear_rate(r) for r in out])
+    assert np.median(raw) > 2.0 * 0.5  # the particles' own rates: inflated by the noise
+    assert abs(np.median(avg) - 0.5) < 0.5 * abs(np.median(raw) - 0.5)
+
+
+def test_bingham_cube_on_a_frictionless_floor_slumps_as_the_force_balance_says(make_scene):
+    """A cube H = 0.2 m, tau_0 / (rho_0 g H) = 0.4, on a frictionless floor, the yield law on the
+    kernel-averaged gradient.  The base yields (rho g H > sqrt(3) tau_0); the one-dimensional
+    force balance (Pashias & Boger 1996, s/H = 1 - 2 tau' (1 - ln 2 tau')) gives s/H = 0.021 with
+    Tresca's 2 tau_0 and 0.053 with von Mises' sqrt(3) tau_0 (this model's).  At 1,000 particles
+    the slump after 0.8 s must lie in that range, 10 % either side, and the cube be at rest
+    (measured 0.035 H; with each particle's own gradient 0.063 H, and 0.30 H at 4,096 particles,
+    against 0.09 H averaged: docs/physics.md#yield-check)."""
+    sc = make_scene({
+        "simulation": {"duration": 0.8},
+        "domain": {"min": [-0.3, -0.3, 0.0], "max": [0.3, 0.3, 0.3], "walls": ["z-"],
+                   "wall": {"friction": 0.0, "tangential_damping_ratio": 0.0}},
+        "snow": {"spacing": 0.02, "viscosity": {"yield_stress": 314.0, "flow_index": 1.0, "consistency": 1.0,
+                                                 "max_viscosity": 1e5, "shear_rate": "kernel_average"}},
+        "sintering": {"enabled": False},
+        "regions": [{"shape": "box", "min": [-0.1, -0.1, 0.0], "max": [0.1, 0.1, 0.2]}],
+    })
+    sim = snowsim.Simulation(sc)
+    h0 = height(sim.state.x)
+    sim.advance(0.8)
+    slump = (h0 - height(sim.state.x)) / 0.2
+    assert 0.9 * 0.021 < slump < 1.1 * 0.053, slump
+    assert np.percentile(np.linalg.norm(sim.state.v, axis=1), 90) < 0.01  # at rest (1 cm/s)

@@ -118,6 +118,57 @@ def shear_rate(g):
 
 
 @njit(parallel=True, cache=True)
+def kernel_average_gradient(x, phase, nbr_start, nbr, h2, gradv, out):
+    """out[i] = sum_j W_ij G_j / sum_j W_ij over the neighbours j of i's own phase (self included),
+    W = (h^2 - r^2)^3 (poly6 up to its constant; a Shepard average) [1/s].
+
+    The velocity gradient the yield law reads with ``snow.viscosity.shear_rate =
+    "kernel_average"``: particle-scale noise in G cancels in the tensor average (it would not
+    in the magnitude gamma), so eta = tau_0 / gamma is not lowered by it (docs/physics.md,
+    "Does the yield stress hold?").  A constant G is kept exactly.
+    """
+    for i in prange(x.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        g0 = g1 = g2 = g3 = g4 = g5 = g6 = g7 = g8 = 0.0
+        wsum = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            if phase[j] != phase[i]:
+                continue
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            d = h2 - (dx * dx + dy * dy + dz * dz)
+            if d <= 0.0:
+                continue
+            w = d * d * d
+            wsum += w
+            g0 += w * gradv[j, 0]
+            g1 += w * gradv[j, 1]
+            g2 += w * gradv[j, 2]
+            g3 += w * gradv[j, 3]
+            g4 += w * gradv[j, 4]
+            g5 += w * gradv[j, 5]
+            g6 += w * gradv[j, 6]
+            g7 += w * gradv[j, 7]
+            g8 += w * gradv[j, 8]
+        if wsum > 0.0:
+            inv = 1.0 / wsum
+            out[i, 0] = g0 * inv
+            out[i, 1] = g1 * inv
+            out[i, 2] = g2 * inv
+            out[i, 3] = g3 * inv
+            out[i, 4] = g4 * inv
+            out[i, 5] = g5 * inv
+            out[i, 6] = g6 * inv
+            out[i, 7] = g7 * inv
+            out[i, 8] = g8 * inv
+        else:
+            for c in range(9):
+                out[i, c] = gradv[i, c]
+
+
+@njit(parallel=True, cache=True)
 def eta_papanastasiou(gradv, mu, n, tau0, m_reg, eta_max, eta):
     """eta = mu gamma^(n-1) + tau_0 (1 - e^(-m gamma)) / gamma, capped [Pa s]."""
     for i in prange(gradv.shape[0]):

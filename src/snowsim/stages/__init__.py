@@ -96,7 +96,7 @@ def _explicit_viscosity(model, plan: Plan, bodies: bool):
 
 
 def _implicit_viscosity(model, plan: Plan, bodies: bool):
-    law = YieldLaw(model.viscosity, bodies)
+    law = YieldLaw(model.viscosity, bodies, model.sph.h)
     plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law)))
     return [ViscosityFromVelocity(law)]
 

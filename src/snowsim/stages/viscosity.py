@@ -31,7 +31,8 @@ class ViscosityParams:
     enabled: mu > 0 or tau_0 > 0; implicit: backward Euler; tolerance, max_iterations: of the
     CG solve; warm_start: start it from the last step's viscous change; eta_updates: most eta
     updates per solve (``schema``: -1 is resolved by the scene loader); viscous_factor:
-    explicit step bound, of h^2 rho / eta.
+    explicit step bound, of h^2 rho / eta; averaged: the yield law reads the kernel-averaged
+    velocity gradient (``snow.viscosity.shear_rate = "kernel_average"``).
     """
 
     law: object
@@ -47,6 +48,7 @@ class ViscosityParams:
     warm_start: bool
     eta_updates: int
     viscous_factor: float
+    averaged: bool
 
     @classmethod
     def from_config(cls, c: dict) -> ViscosityParams:
@@ -55,19 +57,34 @@ class ViscosityParams:
                    yield_stress=v["yield_stress"], regularisation=v["regularisation"], eta_max=v["max_viscosity"],
                    enabled=v["consistency"] > 0 or v["yield_stress"] > 0, implicit=v["integration"] == "implicit",
                    tolerance=v["tolerance"], max_iterations=v["max_iterations"], warm_start=v["warm_start"],
-                   eta_updates=v["eta_updates"], viscous_factor=c["simulation"]["viscous_factor"])
+                   eta_updates=v["eta_updates"], viscous_factor=c["simulation"]["viscous_factor"],
+                   averaged=v["shear_rate"] == "kernel_average")
 
 
 class YieldLaw:
     """eta of a velocity gradient by the scene's yield model; 0 on object particles (bodies carry no
-    viscous stress).  ``evaluate`` is what the implicit solve calls for its eta updates."""
+    viscous stress).  ``evaluate`` is what the implicit solve calls for its eta updates.  With
+    ``averaged`` the law reads the kernel average of the gradient (``hb.kernel_average_gradient``)
+    over the positions and neighbours ``bind`` gave it this step."""
 
-    def __init__(self, params: ViscosityParams, has_bodies: bool):
+    def __init__(self, params: ViscosityParams, has_bodies: bool, h: float):
         self.p = params
         self._objects = has_bodies
+        self._h2 = h * h
+        self._avg = None
+
+    def bind(self, state, step: StepData):
+        """The positions and neighbour list of this step (for the kernel average)."""
+        if self.p.averaged:
+            self._x, self._phase, self._nbr_start, self._nbr = state.x, state.phase, step.nbr_start, step.nbr
 
     def evaluate(self, gradv, phase, eta):
         p = self.p
+        if p.averaged:
+            if self._avg is None or self._avg.shape != gradv.shape:
+                self._avg = np.zeros_like(gradv)
+            hb.kernel_average_gradient(self._x, self._phase, self._nbr_start, self._nbr, self._h2, gradv, self._avg)
+            gradv = self._avg
         p.law(gradv, p.mu, p.flow_index, p.yield_stress, p.regularisation, p.eta_max, eta)
         if self._objects:
             integ.zero_on_objects(eta, phase)
@@ -79,7 +96,7 @@ class ExplicitViscosity(Stage):
     name = "viscosity"
 
     def __init__(self, sph: SPHParams, params: ViscosityParams, has_bodies: bool):
-        self.sph, self.p, self.law = sph, params, YieldLaw(params, has_bodies)
+        self.sph, self.p, self.law = sph, params, YieldLaw(params, has_bodies, sph.h)
 
     def allocate(self, n, real):
         self._gradv = np.zeros((n, 9), dtype=real)
@@ -88,6 +105,7 @@ class ExplicitViscosity(Stage):
 
     def apply(self, state, step: StepData):
         hb.velocity_gradient(state.v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
+        self.law.bind(state, step)
         self.law.evaluate(self._gradv, state.phase, state.eta)
         hb.viscous_stress(self._gradv, state.eta, self._tau)
         hb.stress_divergence_acceleration(state.rho, self._tau, step.nbr_start, step.nbr, step.grad_v, self._a_visc)
@@ -110,6 +128,7 @@ class ViscosityFromVelocity(Stage):
         self._gradv = np.zeros((n, 9), dtype=real)
 
     def apply(self, state, step: StepData):
+        self.law.bind(state, step)  # the implicit solve's eta updates evaluate the law too
         if state.eta_of_v:
             return
         hb.velocity_gradient(state.v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
