@@ -209,9 +209,9 @@ SNOW = Section(
         "smoothing_ratio": Field("float", 2.0, "SPH support radius h as a multiple of the spacing.", "", lo=1.2, hi=4.0),
         # pressure stiffness k in p = k (rho - rho_0); sound speed c = sqrt(k)
         "stiffness": _pos("Pressure stiffness k in p = k (rho - rho_0); sound speed c = sqrt(k).", 400.0, "m^2/s^2", hi=1e10),
-        # what to do with negative pressure (rho < rho_0)
-        # pressure-force variant by name (pressure_mueller2003.PRESSURE_FORMS)
+        # pressure-force variant by name (stages.PRESSURE_FORCES, IMPLICIT_PRESSURE_FORCES)
         "pressure_force": Field("choice", "conservative", "'conservative' (default): -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_poly6, the gradient of the energy the poly6 density defines, walls included, so a closed system does not gain energy (docs/physics.md#energy); Müller's forms with the spiky gradient, as in the paper: 'symmetric' (sum V_j (p_i + p_j) grad W, estimates grad p) or 'mueller2003' (eq. 10 as printed, estimates grad p / 2).", choices=("conservative", "symmetric", "mueller2003")),
+        # what to do with negative pressure (rho < rho_0)
         "negative_pressure": Field("choice", "clamp", "'clamp' sets p = max(p, 0) (no tension, default); 'allow' keeps p < 0.", choices=("clamp", "allow")),
         # thermal conductivity coefficient k of eq. (9), acts as a diffusivity [m^2/s]
         "conductivity": _nonneg("Conduction coefficient k of eq. (9) (acts as a diffusivity).", 2e-4, "m^2/s", hi=1e3),

@@ -28,11 +28,11 @@ from . import FASTMATH
 from .sph_kernels_mueller2003 import w_poly6
 
 PRESSURE_FORMS = {
-    "symmetric": 2.0,  # sum_j V_j (p_i + p_j) grad W: consistent estimate of grad p (default)
+    "symmetric": 2.0,  # sum_j V_j (p_i + p_j) grad W: consistent estimate of grad p
     "mueller2003": 1.0,  # Müller 2003 eq. (10) as printed: estimates grad p / 2 in the bulk
-    "conservative": 2.0,  # pressure_conservative (explicit force); the same bulk estimate of grad p
 }
-"""Pressure-force variants by scene name -> scale of Müller's sum."""
+"""Müller's pressure-force variants by scene name -> scale of his sum (the default force,
+"conservative", is ``pressure_conservative``'s and has no scale)."""
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)

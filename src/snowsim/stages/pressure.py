@@ -31,11 +31,11 @@ class PressureParams:
     """Equation of state, pressure force and its solver (static).
 
     stiffness: k [m^2/s^2]; sound_speed: sqrt(k) [m/s]; clamp_negative: p >= 0; scale: factor of
-    Müller's pressure sum (``pm.PRESSURE_FORMS``); form: ``snow.pressure_force`` (its explicit
-    force stage: ``stages.PRESSURE_FORCES``); wall_plane_coef [kg/m^11], wall_edge_coef:
-    calibration of the walls' ghost density (``walls_bell2005.wall_plane_coef``, ``wall_edge_coef``);
-    implicit solve: tolerance (mean |residual| / rho0), min_iterations, max_iterations, courant
-    (acoustic limit dt <= courant h / c).
+    Müller's pressure sum (``pm.PRESSURE_FORMS``; 1 and unused for "conservative"); form:
+    ``snow.pressure_force`` (its stages: ``stages.PRESSURE_FORCES``, ``IMPLICIT_PRESSURE_FORCES``);
+    wall_plane_coef [kg/m^11], wall_edge_coef: calibration of the walls' ghost density
+    (``walls_bell2005.wall_plane_coef``, ``wall_edge_coef``); implicit solve: tolerance (mean
+    |residual| / rho0), min_iterations, max_iterations, courant (acoustic limit dt <= courant h / c).
     """
 
     stiffness: float
@@ -56,7 +56,7 @@ class PressureParams:
         k = snow["stiffness"]
         plane = wall_plane_coef(sph.rho0, sph.spacing, sph.h, sph.mass)
         return cls(stiffness=k, sound_speed=math.sqrt(k), clamp_negative=snow["negative_pressure"] == "clamp",
-                   scale=pm.PRESSURE_FORMS[snow["pressure_force"]], form=snow["pressure_force"],
+                   scale=pm.PRESSURE_FORMS.get(snow["pressure_force"], 1.0), form=snow["pressure_force"],
                    wall_plane_coef=plane,
                    wall_edge_coef=wall_edge_coef(sph.rho0, sph.spacing, sph.h, sph.mass, plane),
                    tolerance=sim["pressure_tolerance"], min_iterations=sim["pressure_min_iterations"],
