@@ -96,15 +96,23 @@ print(json.dumps(out))
 """
 
 
-def _blender():
-    exe = os.environ.get("SNOWSIM_BLENDER") or shutil.which("blender")
+def _blenders():
+    """Every Blender found: $SNOWSIM_BLENDER (a Blender, or a Python with the bpy module) and
+    `blender` on the PATH (Debian's, without a USD importer)."""
+    found = {}
+    for exe in (os.environ.get("SNOWSIM_BLENDER"), shutil.which("blender")):
+        if exe and os.path.realpath(exe) not in found.values():
+            found["bpy" if "python" in os.path.basename(exe) else "blender"] = os.path.realpath(exe)
+    return found
+
+
+@pytest.mark.parametrize("which", ["blender", "bpy"])
+def test_blender_imports_the_ply_and_the_usd(run, tmp_path, which):
+    exe = _blenders().get(which)
     if not exe:
-        pytest.skip("Blender is not installed (apt install blender, or pip install bpy and set SNOWSIM_BLENDER)")
-    return [exe] if "python" in os.path.basename(exe) else [exe, "-b", "--factory-startup", "--python"]
-
-
-def test_blender_imports_the_ply_and_the_usd(run, tmp_path):
-    cmd = _blender()
+        pytest.skip(f"no {which} here (apt install blender; pip install bpy in a Python 3.11 venv and set "
+                    "SNOWSIM_BLENDER to its python)")
+    cmd = [exe] if which == "bpy" else [exe, "-b", "--factory-startup", "--python"]
     script = tmp_path / "bl.py"
     script.write_text(BLENDER)
     k = 3
