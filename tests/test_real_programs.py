@@ -101,8 +101,9 @@ def _blenders():
     `blender` on the PATH (Debian's, without a USD importer)."""
     found = {}
     for exe in (os.environ.get("SNOWSIM_BLENDER"), shutil.which("blender")):
-        if exe and os.path.realpath(exe) not in found.values():
-            found["bpy" if "python" in os.path.basename(exe) else "blender"] = os.path.realpath(exe)
+        # abspath, not realpath: a venv's python is a link to an interpreter without the venv's bpy
+        if exe and os.path.abspath(exe) not in found.values():
+            found["bpy" if "python" in os.path.basename(exe) else "blender"] = os.path.abspath(exe)
     return found
 
 
