@@ -23,7 +23,7 @@ from ..physics.walls_bell2005 import wall_density, wall_density_gradient, wall_e
 from ..state import FieldSpec
 from .base import Stage, StepData
 from .integrator import TimeStepParams
-from .sph import SPHParams
+from .sph import SPHParams, pair_buffer
 
 
 @dataclass(frozen=True)
@@ -128,14 +128,11 @@ class ConservativeGradients:
     (``walls_bell2005.wall_density_gradient``)."""
 
     def __init__(self, n, real):
-        self._mgrad = np.zeros((40 * n, 3), dtype=real)
+        self.mgrad = np.zeros((40 * n, 3), dtype=real)
         self.ghost_grad = np.zeros((n, 3), dtype=real)
 
     def compute(self, state, step: StepData, sph: SPHParams, pr: PressureParams) -> ConservativeGradients:
-        pairs = step.nbr.shape[0]
-        if self._mgrad.shape[0] < pairs:
-            self._mgrad = np.zeros((pairs, 3), dtype=self._mgrad.dtype)
-        self.mgrad = self._mgrad
+        self.mgrad = pair_buffer(self.mgrad, step.nbr.shape[0])
         pc.pair_mass_gradients(state.x, state.m, step.nbr_start, step.nbr, sph.h * sph.h, sph.poly6_coef, self.mgrad)
         wall_density_gradient(state.x, sph.lo, sph.hi, sph.walled, sph.h, sph.spacing, pr.wall_plane_coef,
                               pr.wall_edge_coef, sph.rho0, self.ghost_grad)
@@ -177,17 +174,18 @@ class ImplicitPressureSolve(Stage):
 
     def apply(self, state, step: StepData):
         self.solver.minv = step.contacts.minv if step.contacts is not None else self._identity
-        pr = self.pr
-        it = self.solver.solve(state.rho, state.m, step.v_star, state.phase, step.nbr_start, step.nbr, step.grad_w,
-                               self.sph.rho0, pr.stiffness, pr.scale, pr.clamp_negative, step.dt, state.p)
+        it = self._solve(state, step)
         add_into(state.acc, self.solver.a_p)  # the full acceleration (object rows: the force on the body)
-        self._count(step, it)
-
-    def _count(self, step: StepData, it: int):
         s = step.stats
         s.pressure_iterations += it
         s.pressure_iterations_max = max(s.pressure_iterations_max, it)
         s.pressure_unconverged += 0 if self.solver.last_converged else 1
+
+    def _solve(self, state, step: StepData) -> int:
+        """Müller's system; returns the sweeps."""
+        pr = self.pr
+        return self.solver.solve(state.rho, state.m, step.v_star, state.phase, step.nbr_start, step.nbr, step.grad_w,
+                                 self.sph.rho0, pr.stiffness, pr.scale, pr.clamp_negative, step.dt, state.p)
 
 
 class ImplicitPressureSolveConservative(ImplicitPressureSolve):
@@ -198,12 +196,9 @@ class ImplicitPressureSolveConservative(ImplicitPressureSolve):
         super().allocate(n, real)
         self.grads = ConservativeGradients(n, real)
 
-    def apply(self, state, step: StepData):
-        self.solver.minv = step.contacts.minv if step.contacts is not None else self._identity
+    def _solve(self, state, step: StepData) -> int:
         pr = self.pr
         g = self.grads.compute(state, step, self.sph, pr)
-        it = self.solver.solve_conservative(state.m, state.rho, step.v_star, state.phase, step.nbr_start, step.nbr,
-                                            g.mgrad, g.ghost_grad, self.sph.rho0, pr.stiffness, pr.clamp_negative,
-                                            step.dt, state.p)
-        add_into(state.acc, self.solver.a_p)
-        self._count(step, it)
+        return self.solver.solve_conservative(state.m, state.rho, step.v_star, state.phase, step.nbr_start, step.nbr,
+                                              g.mgrad, g.ghost_grad, self.sph.rho0, pr.stiffness, pr.clamp_negative,
+                                              step.dt, state.p)

@@ -55,6 +55,12 @@ class SPHParams:
                    walled=np.array([f in dom["walls"] for f in WALL_FACES], dtype=np.int8))
 
 
+def pair_buffer(buf, pairs: int):
+    """buf, or a zeroed (pairs, 3) array of its type where buf has fewer rows than the neighbour
+    list's pairs (per-pair buffers are allocated at 40 n rows and grow with the list)."""
+    return buf if buf.shape[0] >= pairs else np.zeros((pairs, 3), dtype=buf.dtype)
+
+
 class CellSort(Stage):
     """Permute every field that follows the sort into neighbour-grid cell order, then build the
     neighbour list (``step.nbr_start``, ``step.nbr``); see ``physics.neighbours_grid``."""
@@ -88,9 +94,7 @@ class PairGradients(Stage):
         self._grad_v = np.zeros((40 * n if self.split else 0, 3), dtype=real)
 
     def apply(self, state, step: StepData):
-        pairs = step.nbr.shape[0]
-        if self._grad_w.shape[0] < pairs:
-            self._grad_w = np.zeros((pairs, 3), dtype=self._grad_w.dtype)
+        self._grad_w = pair_buffer(self._grad_w, step.nbr.shape[0])
         if self.split and self._grad_v.shape[0] < self._grad_w.shape[0]:
             self._grad_v = np.zeros_like(self._grad_w)
         sph = self.sph
