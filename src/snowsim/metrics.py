@@ -22,7 +22,11 @@ footprint when it is lower than at the start by more than s/2:
     footprint volume = sum_{c in footprint} (H0_c - H_c) s^2,
     footprint area   = (number of footprint columns) s^2.
 
-Temperatures: min / mean / max of the snow particles.
+Temperatures: min / mean / max of the snow particles (meltwater included).
+
+Melting (melting.enabled): ``melted_mass`` = sum m w, the liquid water of the material;
+``refrozen_mass`` = sum m r, the ice that was meltwater; ``water_count``: particles that
+are all water (phase ``water``).
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .physics import SNOW
+from .physics import OBJECT, WATER
 
 WALL_AXES = ((0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1))  # (axis, upper side) of x-, x+, y-, y+, z-, z+
 
@@ -147,7 +151,7 @@ class MetricsParams:
 
     spacing: s [m]; bond_distance: d = (1 + sintering.reach) s [m]; velocity_tolerance: u_tol of
     snow-body bonds [m/s] (metrics.velocity_tolerance); lo, hi: domain corners [m], float64 (3,);
-    walled: (6,) int8 flags of the wall faces.
+    walled: (6,) int8 flags of the wall faces; melting: the melted and refrozen masses are measured.
     """
 
     spacing: float
@@ -156,13 +160,14 @@ class MetricsParams:
     lo: np.ndarray
     hi: np.ndarray
     walled: np.ndarray
+    melting: bool = False
 
     @classmethod
     def from_config(cls, c: dict, sph) -> MetricsParams:
         return cls(spacing=float(sph.spacing), bond_distance=float((1.0 + c["sintering"]["reach"]) * sph.spacing),
                    velocity_tolerance=float(c["metrics"]["velocity_tolerance"]),
                    lo=np.asarray(sph.lo, dtype=np.float64), hi=np.asarray(sph.hi, dtype=np.float64),
-                   walled=np.asarray(sph.walled, dtype=np.int8))
+                   walled=np.asarray(sph.walled, dtype=np.int8), melting=bool(c["melting"]["enabled"]))
 
 
 class AdhesionMetrics:
@@ -177,6 +182,7 @@ class AdhesionMetrics:
         self.d = params.bond_distance
         self.u_tol = params.velocity_tolerance
         self.lo, self.hi, self.walled = params.lo, params.hi, params.walled
+        self.melting = params.melting
         self.body_names = list(body_names)
         self.ncol = np.maximum(np.ceil((self.hi[:2] - self.lo[:2]) / self.s).astype(np.int64), 1)
         self.H0 = None
@@ -187,8 +193,9 @@ class AdhesionMetrics:
         cols = ["frame", "time"]
         for name in self.body_names:
             cols += [f"attached_mass[{name}]", f"attached_count[{name}]"]
-        return cols + ["scattered_mass", "scattered_count", "grounded_mass", "footprint_depth",
-                       "footprint_volume", "footprint_area", "T_snow_min", "T_snow_mean", "T_snow_max"]
+        cols += ["scattered_mass", "scattered_count", "grounded_mass", "footprint_depth",
+                 "footprint_volume", "footprint_area", "T_snow_min", "T_snow_mean", "T_snow_max"]
+        return cols + (["melted_mass", "refrozen_mass", "water_count"] if self.melting else [])
 
     def _surface(self, x: np.ndarray) -> np.ndarray:
         H = np.full(int(self.ncol[0] * self.ncol[1]), self.lo[2])
@@ -206,7 +213,7 @@ class AdhesionMetrics:
         nb_ = len(self.body_names)
         root, body_root, ground = bonded_components(x, v, body, nb_, self.d, self.u_tol, self.lo, self.hi,
                                                     self.walled, self.s)
-        snow = np.asarray(state.phase) == SNOW
+        snow = np.asarray(state.phase) != OBJECT  # snow and meltwater
         grounded = snow & (root == ground)
         row = {"frame": int(frame), "time": float(state.time)}
         carried = np.zeros(len(x), dtype=bool)
@@ -235,6 +242,11 @@ class AdhesionMetrics:
         row["T_snow_min"] = float(T.min()) if T.size else math.nan
         row["T_snow_mean"] = float(T.mean()) if T.size else math.nan
         row["T_snow_max"] = float(T.max()) if T.size else math.nan
+        if self.melting:
+            w, r = np.asarray(state.w, dtype=np.float64), np.asarray(state.refrozen, dtype=np.float64)
+            row["melted_mass"] = float((m[snow] * w[snow]).sum())
+            row["refrozen_mass"] = float((m[snow] * r[snow]).sum())
+            row["water_count"] = int((np.asarray(state.phase) == WATER).sum())
         self.rows.append(row)
         return row
 
@@ -257,4 +269,6 @@ class AdhesionMetrics:
             "max_scattered_mass": peak("scattered_mass"),
             "max_footprint_depth": peak("footprint_depth"),
             "max_footprint_volume": peak("footprint_volume"),
+            **({"max_melted_mass": peak("melted_mass"), "max_refrozen_mass": peak("refrozen_mass")}
+               if self.melting else {}),
         }

@@ -15,6 +15,7 @@ from .scene import Scene
 from .stages.contacts import ContactParams
 from .stages.heat import HeatParams
 from .stages.integrator import TimeStepParams
+from .stages.melting import MeltingParams, initial_fields
 from .stages.pressure import PressureParams
 from .stages.sintering import SinteringParams
 from .stages.sph import SPHParams
@@ -29,8 +30,9 @@ class Model:
     sph: discretisation and domain; time: time-step control and output timing; pressure,
     viscosity, contacts, heat, sintering: the families' parameters; pressure_solver,
     contact_solver: ``"explicit"`` or ``"implicit"`` (viscosity: ``viscosity.implicit``);
-    heat_enabled, sintering_enabled: whether those stages run; metrics: what the adhesion metrics
-    measure with; n_bodies: rigid bodies.
+    heat_enabled, sintering_enabled: whether those stages run; melting: the enthalpy model's
+    parameters (None when melting.enabled is false); metrics: what the adhesion metrics measure
+    with; n_bodies: rigid bodies.
     """
 
     sph: SPHParams
@@ -44,6 +46,7 @@ class Model:
     heat_enabled: bool
     sintering: SinteringParams
     sintering_enabled: bool
+    melting: MeltingParams | None
     metrics: MetricsParams
     n_bodies: int
 
@@ -53,6 +56,9 @@ def build(scene: Scene) -> tuple[Model, dict, object]:
     c = scene.config
     sph = SPHParams.from_config(c)
     initial, bodies = initial_particles(c, sph.spacing, sph.mass, c["simulation"]["seed"])
+    melting = MeltingParams.from_config(c, initial) if c["melting"]["enabled"] else None
+    if melting is not None:
+        initial.update(initial_fields(c, initial, sph.spacing))
     model = Model(
         sph=sph,
         time=TimeStepParams.from_config(c),
@@ -65,6 +71,7 @@ def build(scene: Scene) -> tuple[Model, dict, object]:
         heat_enabled=c["heat"]["enabled"],
         sintering=SinteringParams.from_config(c, sph),
         sintering_enabled=c["sintering"]["enabled"],
+        melting=melting,
         metrics=MetricsParams.from_config(c, sph),
         n_bodies=bodies.n,
     )

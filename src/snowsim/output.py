@@ -17,10 +17,13 @@ import numpy as np
 
 from . import __version__, checkpoint
 from .fileio import write_atomic
-from .physics import PHASE_NAMES, SNOW
+from .physics import OBJECT, PHASE_NAMES, SNOW, WATER
 
 FRAME_FIELDS = {"x": "x", "v": "v", "rho": "rho", "p": "p", "material": "phase", "body": "body", "T": "T"}
 """Frame array name -> state field (``material`` is the phase index, named by ``material_names``)."""
+
+MELTING_FRAME_FIELDS = {"w": "w", "refrozen": "refrozen", "T_melt": "t_melt"}
+"""Frame arrays of a run with melting.enabled: liquid fraction, refrozen fraction, melting point [°C]."""
 
 
 class FrameError(ValueError):
@@ -71,7 +74,7 @@ def read_frame(path: Path) -> dict:
         raise FrameError(f"{path}: not a snowsim frame (no {', '.join(missing)} array)")
     n = len(data["x"])
     if data["x"].ndim != 2 or data["x"].shape[1:] != (3,) or len(data["body"]) != n or any(
-            k in data and len(data[k]) != n for k in ("T", "v", "rho", "p", "material")):
+            k in data and len(data[k]) != n for k in ("T", "v", "rho", "p", "material", *MELTING_FRAME_FIELDS)):
         raise FrameError(f"{path}: not a snowsim frame (its arrays' lengths do not match x {data['x'].shape})")
     return data
 
@@ -148,6 +151,7 @@ class RunWriter:
         if not self.write_frames:
             return
         arrays = {key: state.by_id(name) for key, name in FRAME_FIELDS.items()}
+        arrays.update({key: state.by_id(name) for key, name in MELTING_FRAME_FIELDS.items() if name in state.specs})
         arrays["time"] = np.asarray(state.time, dtype=np.float64)
         arrays["frame"] = np.asarray(k, dtype=np.int64)
         arrays["material_names"] = np.asarray(PHASE_NAMES)
@@ -203,18 +207,25 @@ def _stats(a: np.ndarray) -> dict:
 
 
 def field_stats(state) -> dict:
-    """min / max / mean of the key fields of the current state (T per material)."""
+    """min / max / mean of the key fields of the current state (T per material; with melting the
+    liquid and refrozen fractions of the material)."""
     speed = np.sqrt((state.v.astype(np.float64) ** 2).sum(axis=1))
     snow = state.phase == SNOW
-    return {
+    out = {
         "rho": _stats(state.rho[snow]),
         "p": _stats(state.p[snow]),
         "speed": _stats(speed[snow]),
         "z": _stats(state.x[snow, 2]),
         "eta": _stats(state.eta[snow]),
         "T_snow": _stats(state.T[snow]),
-        "T_object": _stats(state.T[~snow]),
+        "T_object": _stats(state.T[state.phase == OBJECT]),
     }
+    if "w" in state.specs:
+        mat = state.phase != OBJECT
+        out["T_water"] = _stats(state.T[state.phase == WATER])
+        out["w"] = _stats(state.w[mat])
+        out["refrozen"] = _stats(state.refrozen[mat])
+    return out
 
 
 def body_summary(state) -> list:

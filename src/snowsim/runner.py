@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .physics import SNOW
+from .physics import OBJECT, SNOW
 from .stages import SimulationError
 
 
@@ -228,12 +228,16 @@ def summary(sim, wall_time: float, status: str = "completed", reason: str = "", 
     st, s = sim.state, sim.stats
     steps = s.steps if steps is None else steps
     snow = int((st.phase == SNOW).sum())
-    return {
+    obj = int((st.phase == OBJECT).sum())
+    particles = {"total": st.n, "snow": snow, "object": obj}
+    if "w" in st.specs:
+        particles["water"] = st.n - snow - obj
+    out = {
         "status": status,
         "reason": reason,
         "scene": sim.scene.name,
         "source": sim.scene.source,
-        "particles": {"total": st.n, "snow": snow, "object": st.n - snow},
+        "particles": particles,
         "frames": frames,
         "steps": steps,
         "simulated_time_s": st.time,
@@ -260,3 +264,12 @@ def summary(sim, wall_time: float, status: str = "completed", reason: str = "", 
         "fields": field_stats(st),
         "bodies": body_summary(st),
     }
+    if "h" in st.specs:
+        from .physics.phase_change_enthalpy import heat_content
+        from .stages.melting import melted_and_refrozen
+
+        melted, refrozen = melted_and_refrozen(st)
+        out["melting"] = {"melted_mass_kg": melted, "refrozen_mass_kg": refrozen,
+                          "heat_content_J": heat_content(st.h, st.m_th),
+                          "definition": "docs/output-format.md#melting"}
+    return out

@@ -479,6 +479,7 @@ def _cross_checks(cfg: dict, file: str):
     if heat["kernel_ratio"] > snow["smoothing_ratio"]:
         raise SceneError(file, "heat.kernel_ratio", f"must be <= snow.smoothing_ratio ({snow['smoothing_ratio']!r}): "
                          f"the heat kernel uses the SPH neighbour list; got {heat['kernel_ratio']!r}")
+    _check_melting(cfg, file)
     _check_bodies(cfg, file, snow_points, total)
     for i, b in enumerate(cfg["bodies"]):
         name = f"bodies[{i}]"
@@ -490,6 +491,24 @@ def _cross_checks(cfg: dict, file: str):
         if b["motion"] == "scripted" and (not starts or starts[0] > 0):
             raise SceneError(file, f"{name}.script", "a 'scripted' body needs a phase starting at 0 "
                              "(or use motion = 'dynamic' to fall freely until the first phase)")
+
+
+def _check_melting(cfg: dict, file) -> None:
+    """With melting on: the heat model is on, the yield model is one the wet law scales, and no snow
+    starts above its melting point (snow that warm would be water)."""
+    melt = cfg["melting"]
+    if not melt["enabled"]:
+        return
+    if not cfg["heat"]["enabled"]:
+        raise SceneError(file, "melting.enabled", "needs heat.enabled = true (melting is driven by the heat model)")
+    if cfg["snow"]["viscosity"]["model"] == "paper":
+        raise SceneError(file, "snow.viscosity.model", "'paper' with melting.enabled is not yet available: the wet "
+                         "law scales 'papanastasiou' or 'biviscous'")
+    t_m = melt["melting_point"]
+    for i, r in enumerate(cfg["regions"]):
+        if r["temperature"] > t_m:
+            raise SceneError(file, f"regions[{i}].temperature", f"must be <= melting.melting_point ({t_m!r} °C) "
+                             f"with melting.enabled: snow warmer than that would be water; got {r['temperature']!r}")
 
 
 OVERLAP_FRACTION = 0.9

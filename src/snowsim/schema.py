@@ -253,6 +253,40 @@ SINTERING = Section(
     },
 )
 
+MELTING = Section(
+    "Melting, wet snow and refreezing (enthalpy method with pressure melting); off by default. Needs heat.enabled. See docs/physics.md#melting.",
+    {
+        # switch the enthalpy model on: temperature and liquid fraction from one conserved enthalpy
+        "enabled": Field("bool", False, "Carry a specific enthalpy per particle: heat at the melting point melts snow, cooling refreezes it (replaces the temperature update of eq. 9-10)."),
+        # latent heat of fusion of ice [J/kg]
+        "latent_heat": _pos("Latent heat of fusion L.", 3.34e5, "J/kg", hi=1e8),
+        # heat capacity of ice; also the one with which snow.conductivity (a diffusivity) becomes a conductivity rho_0 c_i k
+        "ice_heat_capacity": _pos("Specific heat capacity of ice c_i (snow's conductivity is rho_0 c_i snow.conductivity).", 2100.0, "J/(kg K)", hi=1e6),
+        # heat capacity of liquid water
+        "water_heat_capacity": _pos("Specific heat capacity of water c_w.", 4186.0, "J/(kg K)", hi=1e6),
+        # melting point of unloaded ice [°C]
+        "melting_point": Field("float", 0.0, "Melting point T_m0 of unloaded ice.", "°C", lo=-100.0, hi=100.0),
+        # Clausius-Clapeyron slope of ice, -dT_m/dp = T (v_w - v_i) / L [K/Pa]
+        "pressure_coefficient": _nonneg("Pressure-melting slope beta: T_m = T_m0 - beta f_c max(p, 0) (Clausius-Clapeyron for ice: 7.4e-8 K/Pa = 0.074 K/MPa).", 7.4e-8, "K/Pa", hi=1e-3),
+        # stress concentration at the grain bonds: the ice of porous snow carries the SPH pressure in its bonds
+        "contact_stress_factor": Field("float", 10.0, "f_c: the pressure at the grain bonds as a multiple of the SPH pressure p (1 / (ice volume fraction rho_0/rho_ice ~ 0.44 x bond-to-grain area ~ 0.2) ~ 10).", "", lo=1.0, hi=1e6),
+        # wet snow: e-folding liquid fraction of the Herschel-Bulkley strength (yield stress and consistency)
+        "softening_fraction": _pos("Wet snow: the dry Herschel-Bulkley viscosity is scaled by s(w) = (e^(-w/w_s) - e^(-1/w_s)) / (1 - e^(-1/w_s)) (1 dry, 0 water); this is w_s.", 0.05, "", hi=10.0),
+        # wet snow: liquid fraction at which capillary bonds peak
+        "capillary_fraction": Field("float", 0.05, "Wet snow: liquid fraction w_p at which capillary bonds peak: sintering activity x g(w) = (1 + A (w/w_p) e^(1 - w/w_p)) max(0, 1 - w/w_sl).", "", lo=0.0, hi=1.0, lo_open=True),
+        # wet snow: height A of the capillary peak, g(w_p) = 1 + A
+        "capillary_peak": _nonneg("Wet snow: A, so that bonds at w_p are 1 + A times the dry ones.", 2.0, "", hi=1e3),
+        # wet snow: liquid fraction at which bonds vanish (slush)
+        "slush_fraction": Field("float", 0.3, "Wet snow: liquid fraction w_sl at which the bonds vanish (slush, the funicular regime).", "", lo=0.0, hi=1.0, lo_open=True),
+        # viscosity of meltwater (and the viscosity floor of wet snow) [Pa s]
+        "water_viscosity": _nonneg("Viscosity mu_w of meltwater (Newtonian), added to wet snow's.", 1e-3, "Pa s", hi=1e6),
+        # refrozen ice hardens: dry viscosity x (1 + H r), r = refrozen mass fraction
+        "refreeze_hardening": _nonneg("Refrozen snow: the Herschel-Bulkley viscosity (yield stress and consistency) x (1 + H r), r the refrozen mass fraction.", 3.0, "", hi=1e6),
+        # refrozen ice bonds more strongly: sintering activity x (1 + B r)
+        "refreeze_bonding": _nonneg("Refrozen snow: the sintering activity x (1 + B r).", 3.0, "", hi=1e6),
+    },
+)
+
 METRICS = Section(
     "Adhesion metrics measured on every frame (docs/output-format.md#adhesion-metrics).",
     {
@@ -331,6 +365,8 @@ BODY = Section(
         "temperature": Field("float", 20.0, "Initial temperature.", "°C", lo=-273.15, hi=1e4),
         # conduction coefficient k of eq. (9) [m^2/s]
         "conductivity": _nonneg("Conduction coefficient k of eq. (9).", 1e-3, "m^2/s", hi=1e3),
+        # specific heat capacity [J/(kg K)] (the enthalpy model, melting.enabled)
+        "heat_capacity": _pos("Specific heat capacity of the body (used with melting.enabled: the heat a body gives the snow).", 500.0, "J/(kg K)", hi=1e6),
         # Coulomb friction mu_f of the snow contact, eq. (7)
         "friction": _nonneg("Coulomb friction coefficient mu_f of the snow-body contact.", 0.5, "", hi=10.0),
         # sintering coefficient q of eq. (8) for snow on this body [N/m^4]
@@ -378,6 +414,7 @@ SCENE = Section(
         "snow": SNOW,
         "heat": HEAT,
         "sintering": SINTERING,
+        "melting": MELTING,
         "metrics": METRICS,
         "surface": SURFACE,
         "regions": TableArray("Regions filled with snow ([[regions]] tables).", REGION, min_items=1),

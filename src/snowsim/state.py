@@ -26,7 +26,7 @@ from .scene import body_points, region_points
 
 __all__ = ["CORE_FIELDS", "FieldSpec", "OBJECT", "PHASE_NAMES", "SNOW", "State", "initial_particles", "merge_specs"]
 
-_KINDS = {"int8": np.int8, "int32": np.int32, "int64": np.int64}
+_KINDS = {"int8": np.int8, "int32": np.int32, "int64": np.int64, "float64": np.float64}
 
 
 @dataclass(frozen=True)
@@ -34,8 +34,8 @@ class FieldSpec:
     """One per-particle array.
 
     name: attribute of ``State``; components: 0 for shape (n,), c for (n, c);
-    kind: ``"real"`` (the state's precision, simulation.precision) or an
-    integer type (``"int8"``, ``"int32"``, ``"int64"``); unit: SI unit ("" if
+    kind: ``"real"`` (the state's precision, simulation.precision), ``"float64"`` (whatever the
+    precision) or an integer type (``"int8"``, ``"int32"``, ``"int64"``); unit: SI unit ("" if
     none); doc: what it is; follows_sort: permuted with the particles every
     step (it carries over from one step to the next).
     """

@@ -37,5 +37,9 @@ A new phase (meltwater, index 2) is then material in every kernel that does not 
 explicitly.  Kernels read these as compile-time constants (Numba freezes module globals): after
 changing one delete ``physics/__pycache__``."""
 
-PHASE_NAMES = ("snow", "object")
+WATER = 2
+"""Phase index of meltwater: a snow particle whose liquid fraction w reached 1 (``melting``,
+``physics.phase_change_enthalpy``); it turns back into snow when w drops below 1."""
+
+PHASE_NAMES = ("snow", "object", "water")
 """Names of the phase indices, written to every frame (``material_names``)."""

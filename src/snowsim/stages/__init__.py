@@ -22,6 +22,7 @@ from .contacts import (
 )
 from .heat import HeatRate, TemperatureUpdate
 from .integrator import CommitVelocity, Drift, Kick, Kinematics, SimulationError, TimeStep
+from .melting import EnthalpyRate, PhaseChange, WetSintering, WetYieldLaw
 from .pressure import (
     Density,
     EquationOfState,
@@ -36,7 +37,7 @@ from .sph import CellSort, PairGradients
 from .viscosity import ExplicitViscosity, ImplicitViscositySolve, ViscosityFromVelocity, YieldLaw
 
 __all__ = ["ContactLinearisation", "SimulationError", "Stage", "StepData", "StepStats", "TimeStep", "build",
-           "CONTACT_SOLVERS", "IMPLICIT_PRESSURE_FORCES", "PRESSURE_FORCES", "PRESSURE_SOLVERS",
+           "CONTACT_SOLVERS", "HEAT_MODELS", "IMPLICIT_PRESSURE_FORCES", "PRESSURE_FORCES", "PRESSURE_SOLVERS",
            "VISCOSITY_INTEGRATIONS"]
 
 
@@ -91,18 +92,38 @@ CONTACT_SOLVERS = {"explicit": _explicit_contacts, "implicit": _implicit_contact
 """simulation.contact_solver -> adds its stages; returns the contact-force stages."""
 
 
+def _yield_law(model, bodies: bool) -> YieldLaw:
+    """The dry law, or with melting the wet one (liquid and refrozen fractions)."""
+    if model.melting is None:
+        return YieldLaw(model.viscosity, bodies, model.sph.h)
+    return WetYieldLaw(model.viscosity, bodies, model.sph.h, model.melting)
+
+
 def _explicit_viscosity(model, plan: Plan, bodies: bool):
-    return [ExplicitViscosity(model.sph, model.viscosity, bodies)]
+    return [ExplicitViscosity(model.sph, model.viscosity, bodies, _yield_law(model, bodies))]
 
 
 def _implicit_viscosity(model, plan: Plan, bodies: bool):
-    law = YieldLaw(model.viscosity, bodies, model.sph.h)
+    law = _yield_law(model, bodies)
     plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law)))
     return [ViscosityFromVelocity(law)]
 
 
 VISCOSITY_INTEGRATIONS = {False: _explicit_viscosity, True: _implicit_viscosity}
 """snow.viscosity.integration == "implicit" -> adds its stages; returns the force stages."""
+
+
+def _temperature_heat(model):
+    return HeatRate(model.sph, model.heat), TemperatureUpdate()
+
+
+def _enthalpy_heat(model):
+    return EnthalpyRate(model.sph, model.heat, model.melting), PhaseChange(model.melting)
+
+
+HEAT_MODELS = {False: _temperature_heat, True: _enthalpy_heat}
+"""melting.enabled -> (the heat-rate stage, the stage after the drift that integrates it): the paper's
+temperature (eq. 9-10), or the enthalpy with melting and refreezing (``stages.melting``)."""
 
 
 def build(model) -> list[Stage]:
@@ -122,10 +143,12 @@ def build(model) -> list[Stage]:
     forces = [CellSort(sph), Density(sph, model.pressure), *plan.forces, PairGradients(sph, visc_on and bodies),
               *pressure]
     if model.sintering_enabled:
-        forces.append(Sintering(sph, model.sintering))
+        forces.append(Sintering(sph, model.sintering) if model.melting is None
+                      else WetSintering(sph, model.sintering, model.melting))
+    heat_rate, heat_update = HEAT_MODELS[model.melting is not None](model) if model.heat_enabled else (None, None)
     forces += [*plan.measure_first, *contacts, *viscosity]
     if model.heat_enabled:
-        forces.append(HeatRate(sph, model.heat))
+        forces.append(heat_rate)
     if not plan.measure_first:
         forces.append(Kinematics())
     solves = [s for _, s in plan.solves]
@@ -133,7 +156,7 @@ def build(model) -> list[Stage]:
         solves.append(CommitVelocity())
     after = [*plan.after_solves] + ([BodyForces(sph)] if bodies else []) + [Drift(sph)]
     if model.heat_enabled:
-        after.append(TemperatureUpdate())
+        after.append(heat_update)
     if bodies:
         after.append(BodyMotion(sph))
     return [*forces, TimeStep(sph, model.time), Kick(), *solves, *after]

@@ -45,8 +45,12 @@ class Sintering(Stage):
     def __init__(self, sph: SPHParams, params: SinteringParams):
         self.sph, self.p = sph, params
 
+    def activity(self, state):
+        """theta of every particle (``stages.melting.WetSintering`` adds the liquid and refrozen fractions)."""
+        sint.sintering_activity(state.T, self.p.cold_limit, self.p.warm_limit, state.theta)
+
     def apply(self, state, step: StepData):
         p, sph = self.p, self.sph
-        sint.sintering_activity(state.T, p.cold_limit, p.warm_limit, state.theta)
+        self.activity(state)
         sint.sintering_acceleration(state.x, state.m, state.rho, state.theta, state.q_sint, state.body, step.nbr_start,
                                     step.nbr, sph.h * sph.h, sph.poly6_coef, p.contact, p.reach, state.acc)

@@ -85,6 +85,11 @@ class YieldLaw:
                 self._avg = np.zeros_like(gradv)
             hb.kernel_average_gradient(self._x, self._phase, self._nbr_start, self._nbr, self._h2, gradv, self._avg)
             gradv = self._avg
+        self._eta(gradv, phase, eta)
+
+    def _eta(self, gradv, phase, eta):
+        """eta of the gradient the law reads (``stages.melting.WetYieldLaw`` replaces this)."""
+        p = self.p
         p.law(gradv, p.mu, p.flow_index, p.yield_stress, p.regularisation, p.eta_max, eta)
         if self._objects:
             integ.zero_on_objects(eta, phase)
@@ -95,8 +100,9 @@ class ExplicitViscosity(Stage):
 
     name = "viscosity"
 
-    def __init__(self, sph: SPHParams, params: ViscosityParams, has_bodies: bool):
-        self.sph, self.p, self.law = sph, params, YieldLaw(params, has_bodies, sph.h)
+    def __init__(self, sph: SPHParams, params: ViscosityParams, has_bodies: bool, law: YieldLaw | None = None):
+        self.sph, self.p = sph, params
+        self.law = law if law is not None else YieldLaw(params, has_bodies, sph.h)
 
     def allocate(self, n, real):
         self._gradv = np.zeros((n, 9), dtype=real)

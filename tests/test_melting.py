@@ -1,0 +1,254 @@
+"""Melting, refreezing and wet snow (melting.enabled; physics.phase_change_enthalpy).
+
+Closed forms: the enthalpy relation and the Clausius-Clapeyron melting point,
+the one-phase Stefan problem (Neumann's similarity solution), energy
+conservation of an insulated box, and the wet-snow relations at their ends.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import snowsim
+from snowsim.physics import OBJECT, SNOW, WATER
+from snowsim.physics import phase_change_enthalpy as pce
+from snowsim.physics import sph_kernels_mueller2003 as kern
+
+C_I, C_W, L = 2100.0, 4186.0, 3.34e5
+
+
+def _phase_change(h, p, w0=None, r0=None):
+    """One zero-length phase_change call on snow particles of enthalpy h at pressure p."""
+    n = len(h)
+    h = np.asarray(h, dtype=np.float64).copy()
+    T, t_melt = np.zeros(n), np.zeros(n)
+    w = np.zeros(n) if w0 is None else np.asarray(w0, dtype=np.float64).copy()
+    r = np.zeros(n) if r0 is None else np.asarray(r0, dtype=np.float64).copy()
+    phase = np.full(n, SNOW, dtype=np.int8)
+    slope = 7.4e-8 * 10.0
+    pce.phase_change(h, np.zeros(n), 0.0, np.asarray(p, dtype=np.float64), phase, np.full(n, C_I), 0.0, slope, C_I,
+                     C_W, L, T, w, r, t_melt)
+    return T, w, r, t_melt, phase
+
+
+def test_enthalpy_relation_unloaded():
+    """T = h / c_i below the melting point (w = 0), T = 0 while w = h / L rises, then T = (h - L) / c_w."""
+    h = np.array([-2100.0 * 5, -1e-3, 0.0, 0.25 * L, L, L + 4186.0 * 3])
+    T, w, _, t_melt, phase = _phase_change(h, np.zeros(6))
+    assert np.allclose(T, [-5.0, -1e-3 / C_I, 0.0, 0.0, 0.0, 3.0])
+    assert np.allclose(w, [0.0, 0.0, 0.0, 0.25, 1.0, 1.0])
+    assert w[0] == 0.0 and w[1] == 0.0  # no melting below the melting point, exactly
+    assert list(phase) == [SNOW, SNOW, SNOW, SNOW, WATER, WATER]
+    assert np.all(t_melt == 0.0)
+
+
+def test_melting_point_falls_with_pressure_by_the_clausius_clapeyron_slope():
+    """T_m(p) = T_m0 - beta f_c p, beta = 7.4e-8 K/Pa (0.074 K/MPa), f_c = 10: ice at -0.05 °C is dry
+    unloaded and at 50 kPa (T_m = -0.037 °C), and melts at 100 kPa (T_m = -0.074 °C) by
+    w = c_i (T - T_m) / L."""
+    h = np.full(4, -0.05 * C_I)
+    p = np.array([0.0, 5e4, 1e5, -1e5])  # tension does not raise the melting point
+    T, w, _, t_melt, _ = _phase_change(h, p)
+    assert np.allclose(t_melt, [0.0, -0.037, -0.074, 0.0], rtol=1e-12, atol=1e-15)
+    assert w[0] == 0.0 and w[1] == 0.0 and w[3] == 0.0
+    assert w[2] == pytest.approx(C_I * (-0.05 + 0.074) / L, rel=1e-9)
+    assert T[2] == pytest.approx(-0.074, rel=1e-12)
+    # unloading refreezes it: what froze is counted as refrozen
+    T2, w2, r2, _, _ = _phase_change(h[2:3], [0.0], w0=w[2:3])
+    assert w2[0] == 0.0 and r2[0] == pytest.approx(w[2], rel=1e-12) and T2[0] == pytest.approx(-0.05)
+
+
+def test_refrozen_fraction_follows_freezing_and_melting():
+    """r grows by what w loses; melting removes refrozen ice in proportion to the ice: r (1 - w') / (1 - w)."""
+    _, w, r, _, _ = _phase_change([0.2 * L], [0.0], w0=[0.6], r0=[0.1])
+    assert w[0] == pytest.approx(0.2) and r[0] == pytest.approx(0.1 + 0.4)
+    _, w, r, _, _ = _phase_change([0.6 * L], [0.0], w0=[0.2], r0=[0.5])
+    assert w[0] == pytest.approx(0.6) and r[0] == pytest.approx(0.5 * 0.4 / 0.8)
+    _, w, r, _, _ = _phase_change([2.0 * L], [0.0], w0=[0.5], r0=[0.5])
+    assert w[0] == 1.0 and r[0] == 0.0
+
+
+def test_wet_relations_at_their_ends():
+    """s(0) = 1, s(1) = 0 (water has no yield stress); g(0) = 1, g(w_p) = 1 + A, g(w_sl) = 0."""
+    assert pce.softening(0.0, 0.05) == pytest.approx(1.0)
+    assert pce.softening(1.0, 0.05) == 0.0
+    assert pce.softening(0.05, 0.05) == pytest.approx(math.exp(-1.0), rel=1e-6)
+    assert pce.wet_bonding(0.0, 0.05, 2.0, 0.3) == 1.0
+    assert pce.wet_bonding(0.05, 0.05, 2.0, 0.3) == pytest.approx(3.0 * (1 - 0.05 / 0.3))
+    assert pce.wet_bonding(0.3, 0.05, 2.0, 0.3) == 0.0
+    # the wet yield law: water is Newtonian with mu_w, refrozen snow is (1 + H r) times as viscous
+    gradv = np.zeros((3, 9))
+    gradv[:, 1] = 2.0  # simple shear, gamma = 2 1/s
+    w = np.array([1.0, 0.0, 0.0])
+    r = np.array([0.0, 0.0, 0.5])
+    phase = np.array([WATER, SNOW, SNOW], dtype=np.int8)
+    sigma, eta = np.zeros(3), np.zeros(3)
+    pce.wet_strength(w, r, phase, 0.05, 3.0, sigma)
+    pce.eta_wet(gradv, 5.0, 0.6, 300.0, 100.0, 1e4, 1e-3, sigma, phase, eta)
+    dry = 5.0 * 2.0 ** -0.4 + 300.0 * (1 - math.exp(-200.0)) / 2.0
+    assert eta[0] == pytest.approx(1e-3)
+    assert eta[1] == pytest.approx(1e-3 + dry)
+    assert eta[2] == pytest.approx(1e-3 + 2.5 * dry)
+
+
+def neumann_lambda(stefan: float) -> float:
+    """The root of lam e^(lam^2) erf(lam) = St / sqrt(pi) (one-phase Stefan problem), by bisection."""
+    lo, hi = 1e-9, 3.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid * math.exp(mid * mid) * math.erf(mid) < stefan / math.sqrt(math.pi):
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def stefan_front(s: float, t_end: float, x_len: float, k: float = 2e-4, t_hot: float = 20.0, cells=(4, 4)) -> float:
+    """Melted thickness [m] after t_end of ice at 0 °C whose face is held at t_hot, by the project's
+    kernels on a cubic lattice of spacing s, x_len [m] long: periodic across (ghost layers copied
+    every step), three fixed hot layers below x = 0, the far end insulated.  The face is at
+    x = -s/2 (the hot particles' cells end there) and the thickness is s times the sum of the
+    layers' mean liquid fraction."""
+    ny, nz = cells
+    g = 2  # ghost layers: the heat kernel reaches 2 s
+    nx = int(x_len / s)
+    dims = (nx + 3, ny + 2 * g, nz + 2 * g)
+    ix, iy, iz = (a.ravel() for a in np.meshgrid(np.arange(-3, nx), np.arange(-g, ny + g), np.arange(-g, nz + g),
+                                                 indexing="ij"))
+    x = np.stack([ix, iy, iz], axis=1) * s
+    n = len(x)
+    # neighbour list (CSR): the lattice offsets within the heat kernel radius l = 2 s
+    l = 2.0 * s  # noqa: E741
+    lattice = np.stack([ix + 3, iy + g, iz + g], axis=1)
+    cols = []
+    offsets = [(a, b, c) for a in range(-2, 3) for b in range(-2, 3) for c in range(-2, 3) if a * a + b * b + c * c < 4]
+    for off in offsets:
+        q = lattice + np.asarray(off)
+        ok = np.all((q >= 0) & (q < np.asarray(dims)), axis=1)
+        cols.append(np.where(ok, np.ravel_multi_index(tuple(np.clip(q, 0, np.asarray(dims) - 1).T), dims), -1))
+    cols = np.stack(cols, axis=1)
+    nbr_start = np.concatenate([[0], np.cumsum((cols >= 0).sum(1))]).astype(np.int64)
+    nbr = cols[cols >= 0].astype(np.int32)
+    rho0 = 400.0
+    m = np.full(n, kern.lattice_mass(rho0, s, l))
+    rho = np.full(n, rho0)
+    lam = np.full(n, rho0 * C_I * k)
+    m_th = m.copy()
+    c_p = np.full(n, C_I)
+    phase = np.full(n, SNOW, dtype=np.int8)
+    h, T, w, r, t_melt = (np.zeros(n) for _ in range(5))
+    dhdt, expo = np.zeros(n), np.zeros(n)
+    hot = ix < 0
+    src = np.ravel_multi_index((ix + 3, iy % ny + g, iz % nz + g), dims)  # the periodic partner of each slot
+    real = (iy >= 0) & (iy < ny) & (iz >= 0) & (iz < nz)
+    lap = kern.visc_lap_coef(l)
+    dt = 0.5 / (k / l**2 * 20.0)  # the heat limit of the stages (EnthalpyRate.limits)
+    steps = int(math.ceil(t_end / dt))
+    dt = t_end / steps
+    h_hot = L + C_W * t_hot
+    h[hot] = h_hot
+    zero = np.zeros(n)
+    pce.phase_change(h, dhdt, 0.0, zero, phase, c_p, 0.0, 0.0, C_I, C_W, L, T, w, r, t_melt)
+    for _ in range(steps):
+        pce.enthalpy_rate(x, m, rho, T, lam, m_th, c_p, nbr_start, nbr, l, lap, rho0, 0.0, 1.0, 0.0, 0.0, expo, dhdt)
+        pce.phase_change(h, dhdt, dt, zero, phase, c_p, 0.0, 0.0, C_I, C_W, L, T, w, r, t_melt)
+        h[hot] = h_hot
+        h[:] = h[src]
+        T[:] = T[src]
+        w[:] = w[src]
+    melted = w[real & ~hot].reshape(nx, ny, nz).mean(axis=(1, 2))
+    assert melted[-3:].max() == 0.0  # the far end never melted: the column was long enough
+    return float(melted.sum() * s)
+
+
+def test_stefan_problem_front_against_neumann():
+    """One-phase Stefan problem: ice at T_m = 0 °C melted from a face at T_h = 20 °C.  Neumann:
+    X(t) = 2 lam sqrt(alpha_w t), lam e^(lam^2) erf(lam) = St / sqrt(pi), St = c_w (T_h - T_m) / L,
+    alpha_w = rho_0 c_i k / (rho_0 c_w) (the conductivity rho_0 c_i k, water's heat capacity).
+    Within 5 % at the finest spacing (X = 24 s), the error falling with the spacing."""
+    k, t_hot, t_end = 2e-4, 20.0, 36.0
+    lam = neumann_lambda(C_W * t_hot / L)
+    exact = 2.0 * lam * math.sqrt(k * C_I / C_W * t_end)
+    errors = []
+    for s in (0.004, 0.0025, 0.0017):
+        errors.append(abs(stefan_front(s, t_end, 1.5 * exact + 6 * s, k, t_hot) - exact) / exact)
+    assert errors[-1] < 0.05, (exact, errors)
+    assert errors[0] > errors[1] > errors[2], errors  # measured: 6.4 %, 4.4 %, 3.4 %
+
+
+MELT = {"melting": {"enabled": True}, "heat": {"convection": 0.0, "air_temperature": 0.0},
+        "simulation": {"pressure_solver": "implicit", "contact_solver": "implicit", "dt_max": 0.005}}
+
+
+def _ball(**over):
+    b = {"name": "ball", "shape": "sphere", "radius": 0.02, "position": [0.1, 0.1, 0.125], "density": 2700.0,
+         "heat_capacity": 900.0, "temperature": 100.0, "conductivity": 1e-3}
+    b.update(over)
+    return b
+
+
+def test_insulated_box_conserves_sensible_plus_latent_heat():
+    """A hot ball on snow at 0 °C in a closed box without convection: the heat content sum m_th h
+    (sensible heat of ball, ice and water, latent heat of the water) stays within 0.5 % of the heat
+    the ball gives up, while that heat melts snow: ball -> L x melted mass + warming of the water."""
+    sc = scene_with({**MELT, "snow": {"temperature": 0.0}, "bodies": [_ball()]})
+    sim = snowsim.Simulation(sc)
+    st = sim.state
+    ball = st.phase == OBJECT
+    e0 = pce.heat_content(st.h, st.m_th)
+    e_ball0 = float((st.m_th[ball].astype(np.float64) * st.h[ball]).sum())
+    drift = []
+    for _ in range(4):
+        sim.advance(0.075)
+        drift.append(pce.heat_content(st.h, st.m_th) - e0)
+    ball = st.phase == OBJECT
+    given = e_ball0 - float((st.m_th[ball].astype(np.float64) * st.h[ball]).sum())
+    mat = ~ball
+    melted = float((st.m[mat].astype(np.float64) * st.w[mat]).sum())
+    assert given > 1e3  # J: the ball has cooled
+    assert max(abs(d) for d in drift) < 0.005 * given, (drift, given)
+    assert melted * L == pytest.approx(given, rel=0.2)  # most of it went into melting (the rest warms water)
+    assert melted * L < given * 1.005
+
+
+def scene_with(over):
+    from helpers import scene
+
+    return scene(over)
+
+
+def test_no_melting_anywhere_below_the_melting_point():
+    """Snow at -3 °C under air at -0.5 °C and a body at -0.2 °C: it warms, never melts (w = 0 exactly)."""
+    sc = scene_with({**MELT, "snow": {"temperature": -3.0}, "heat": {"convection": 3000.0, "air_temperature": -0.5},
+                     "bodies": [_ball(temperature=-0.2)]})
+    sim = snowsim.Simulation(sc)
+    sim.advance(0.3)
+    st = sim.state
+    snow = st.phase != OBJECT
+    assert st.T[snow].max() > -2.9  # it did warm
+    assert st.w.max() == 0.0 and st.refrozen.max() == 0.0
+    assert not np.any(st.phase == WATER)
+
+
+def test_load_melts_snow_at_its_pressure_melting_point():
+    """A settling block at -0.05 °C with a stress concentration f_c = 10^4 (slope 7.4e-4 K/Pa): where
+    beta f_c p > 0.05 K (p > 68 Pa: the loaded lower part) it melts and sits at T_m(p) = -beta f_c p,
+    elsewhere it stays dry and below its melting point: the melting point is lower under load by the
+    Clausius-Clapeyron slope."""
+    slope = 7.4e-8 * 1e4
+    sc = scene_with({**MELT, "snow": {"temperature": -0.05},
+                     "melting": {"enabled": True, "contact_stress_factor": 1e4}})
+    sim = snowsim.Simulation(sc)
+    sim.advance(0.1)
+    st = sim.state
+    p = np.maximum(st.p.astype(np.float64), 0.0)
+    assert np.allclose(st.t_melt, -slope * p, atol=1e-6)
+    wet = st.w > 0
+    assert wet.sum() > 0.1 * st.n and (~wet).sum() > 0.1 * st.n
+    assert np.allclose(st.T[wet], st.t_melt[wet], atol=1e-6)  # melting ice is at its melting point
+    assert np.all(st.T[~wet] <= st.t_melt[~wet] + 1e-6)
+    assert np.median(p[wet]) > 0.05 / slope > np.median(p[~wet])
+    assert st.x[wet, 2].mean() < st.x[~wet, 2].mean()  # the loaded bottom melts, the top does not
