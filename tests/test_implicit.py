@@ -45,10 +45,12 @@ def floor_steps(x, v, dt, steps, implicit, mu=0.0, zeta=0.5, zeta_t=1.0):
     xs, vs = [], []
     for _ in range(steps):
         acc_c = np.zeros((1, 3))
-        wall_contact_acceleration(x, v, m, FLOOR["lo"], FLOOR["hi"], FLOOR["walled"], R, K_R, zeta, mu, zeta_t, acc_c)
+        wall_contact_acceleration(x, v, m, FLOOR["lo"], FLOOR["hi"], FLOOR["walled"], np.full(1, R), K_R, zeta, mu,
+                                  zeta_t, acc_c)
         if implicit:
             out, amat, minv = np.zeros((1, 3)), np.zeros((1, 6)), np.zeros((1, 6))
-            implicit_contact_velocity(x, v, v + dt * g, m, phase, fr, *NO_NBR, R, K_R, zeta, zeta_t, FLOOR["lo"],
+            implicit_contact_velocity(x, v, v + dt * g, m, phase, fr, *NO_NBR, np.full(1, R), K_R, zeta, zeta_t,
+                                      FLOOR["lo"],
                                       FLOOR["hi"], FLOOR["walled"], mu, acc_c, dt, out, amat, minv)
             v = out
         else:
@@ -113,12 +115,13 @@ def test_contact_exchanges_momentum_exactly(dt):
     x, v, m, phase, fr, nbr_start, nbr = pair_setup()
     n = len(x)
     acc_c, f_obj = np.zeros((n, 3)), np.zeros((n, 3))
-    coupling_forces(x, v, m, phase, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, acc_c, f_obj)
+    radius = np.full(n, R)  # every particle's contact radius
+    coupling_forces(x, v, m, phase, fr, nbr_start, nbr, radius, K_R, 0.5, 1.0, acc_c, f_obj)
     out, amat, minv, damp = np.zeros((n, 3)), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
     walls = np.zeros(6, np.int8)
-    implicit_contact_velocity(x, v, v, m, phase, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, FLOOR["lo"], FLOOR["hi"],
+    implicit_contact_velocity(x, v, v, m, phase, fr, nbr_start, nbr, radius, K_R, 0.5, 1.0, FLOOR["lo"], FLOOR["hi"],
                               walls, 0.3, acc_c, dt, out, amat, minv)
-    implicit_contact_reaction(x, v, out, m, phase, fr, nbr_start, nbr, R, K_R, 0.5, 1.0, dt, f_obj, damp)
+    implicit_contact_reaction(x, v, out, m, phase, fr, nbr_start, nbr, radius, K_R, 0.5, 1.0, dt, f_obj, damp)
     snow = phase == SNOW
     dp_snow = (m[snow, None] * (out[snow] - v[snow])).sum(axis=0)
     impulse_obj = dt * f_obj[~snow].sum(axis=0)

@@ -153,7 +153,8 @@ def stefan_front(s: float, t_end: float, x_len: float, k: float = 2e-4, t_hot: f
     zero = np.zeros(n)
     pce.phase_change(h, dhdt, 0.0, zero, phase, c_p, 0.0, 0.0, C_I, C_W, L, T, w, r, t_melt)
     for _ in range(steps):
-        pce.enthalpy_rate(x, m, rho, T, lam, m_th, c_p, nbr_start, nbr, l, lap, rho0, 0.0, 1.0, 0.0, 0.0, expo, dhdt)
+        pce.enthalpy_rate(x, m, rho, rho, T, lam, m_th, c_p, nbr_start, nbr, l, lap, rho0, 0.0, 1.0, 0.0, 0.0, expo,
+                          dhdt)
         pce.phase_change(h, dhdt, dt, zero, phase, c_p, 0.0, 0.0, C_I, C_W, L, T, w, r, t_melt)
         h[hot] = h_hot
         h[:] = h[src]
@@ -215,9 +216,10 @@ def test_insulated_box_conserves_sensible_plus_latent_heat():
 
 
 def scene_with(over):
-    from helpers import scene
+    """A test scene; melting needs Müller's spiky pressure force (docs/physics.md#meltwater)."""
+    from helpers import deep_merge, scene
 
-    return scene(over)
+    return scene(deep_merge({"snow": {"pressure_force": "symmetric"}}, over))
 
 
 def test_no_melting_anywhere_below_the_melting_point():
@@ -252,3 +254,88 @@ def test_load_melts_snow_at_its_pressure_melting_point():
     assert np.all(st.T[~wet] <= st.t_melt[~wet] + 1e-6)
     assert np.median(p[wet]) > 0.05 / slope > np.median(p[~wet])
     assert st.x[wet, 2].mean() < st.x[~wet, 2].mean()  # the loaded bottom melts, the top does not
+
+
+WATER_BOX = {**MELT, "snow": {"pressure_force": "symmetric", "temperature": 0.0,
+                              "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": 30.0}},
+             "melting": {"enabled": True, "water_viscosity": 30.0}, "sintering": {"enabled": False},
+             "domain": {"min": [0, 0, 0], "max": [0.08, 0.08, 0.2], "wall": {"friction": 0.0}}}
+
+
+def _full_kernels(st, h):
+    """Particles at least h from the walls of the 0.08 m box and from the top: full kernels."""
+    x = st.x
+    top = np.percentile(x[:, 2], 99.5)
+    return np.all((x[:, :2] > h) & (x[:, :2] < 0.08 - h), axis=1) & (x[:, 2] > h) & (x[:, 2] < top - h)
+
+
+def test_meltwater_has_its_own_rest_density_and_weight():
+    """A water block (liquid_fraction 1) is packed at rho_w = 1000 kg/m^3 (the volume-fraction density
+    phi = 1), settles within 2 % of it, and in its interior the pressure force carries rho_w g:
+    -grad p / rho = -g with rho the water's density (with the snow's it would be 2.5 g)."""
+    sc = scene_with({**WATER_BOX, "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.08, 0.08, 0.08],
+                                               "liquid_fraction": 1.0, "temperature": 0.0}]})
+    sim = snowsim.Simulation(sc)
+    st = sim.state
+    assert np.all(st.phase == WATER) and np.allclose(st.rho0, 1000.0)
+    sim.evaluate(time_step=False)
+    deep = _full_kernels(st, sim.model.sph.h)
+    assert np.allclose(st.rho[deep], 1000.0, rtol=1e-4)  # the lattice is packed to the rest density
+    sim.advance(0.3)
+    deep = _full_kernels(st, sim.model.sph.h)
+    assert deep.sum() > 20
+    assert st.rho[deep].mean() == pytest.approx(1000.0, rel=0.02)
+    a_z = []
+    for _ in range(40):  # averaged over 40 steps (60 ms): the block still rocks at 0.3 s
+        sim.step()
+        a_z.append(sim.stage("implicit_pressure").solver.a_p[_full_kernels(st, sim.model.sph.h), 2].mean())
+    # within 10 % (measured 9.09 m/s^2: the still settling block's viscous stress carries the rest); a
+    # pressure force with the snow's density would give 2.5 g
+    assert np.mean(a_z) == pytest.approx(9.81, rel=0.1)
+
+
+def test_snow_rests_on_meltwater_without_a_spurious_interface_compression():
+    """Snow (400 kg/m^3, 4 cm) over water (1000): the volume-fraction density reads the layers on
+    either side of the interface as the bulk (phi within 2 % of the water's), where a mass sum
+    would read a snow particle with water neighbours 75 % compressed.  (The pressure across the
+    interface is not yet continuous within 5 %: docs/physics.md#meltwater.)"""
+    sc = scene_with({**WATER_BOX, "regions": [
+        {"shape": "box", "min": [0, 0, 0], "max": [0.08, 0.08, 0.08], "liquid_fraction": 1.0, "temperature": 0.0},
+        {"shape": "box", "min": [0, 0, 0.08], "max": [0.08, 0.08, 0.12], "temperature": 0.0}]})
+    sim = snowsim.Simulation(sc)
+    st = sim.state
+    sim.advance(0.2)
+    z, water, snow = st.x[:, 2], st.phase == WATER, st.phase == SNOW
+    inner = np.all((st.x[:, :2] > 0.02) & (st.x[:, :2] < 0.06), axis=1)
+    top, bottom = z[water].max(), z[snow].min()
+    assert bottom > top - 0.005  # the snow stays on top
+    phi = st.rho_hat / 400.0
+    below = inner & water & (z > top - 0.01)
+    above = inner & snow & (z < bottom + 0.01)
+    bulk = inner & water & (z < top - 0.02) & (z > 0.02)
+    assert below.sum() > 5 and above.sum() > 5 and bulk.sum() > 20
+    assert abs(phi[below].mean() - phi[bulk].mean()) < 0.02
+    assert abs(phi[above].mean() - phi[bulk].mean()) < 0.02
+
+
+def test_melt_scene_ball_melts_its_way_down():
+    """The built-in ``melt``: the +150 °C ball sinks by melting, the same ball at 0 °C only settles
+    (measured at 0.5 s: 2.9 cm against 0.8 cm; 4.7 cm against 1.1 cm at 2 s); the meltwater is
+    water particles of their own density, and the heat the ball gave up went into melting: L x
+    melted mass is more than 70 % of it and not more (within 0.5 %; the box is closed and
+    insulated, the water's warming takes the rest)."""
+    hot = snowsim.Simulation("melt")
+    cfg = hot.scene.config
+    cold_cfg = {**cfg, "bodies": [{**cfg["bodies"][0], "temperature": 0.0}]}
+    cold = snowsim.Simulation(snowsim.Scene(snowsim.scene.validate(cold_cfg, "<melt-cold>"), "<melt-cold>"))
+    e_ball0 = hot.state.h[hot.state.phase == OBJECT].astype(np.float64) * hot.state.m_th[hot.state.phase == OBJECT]
+    for sim in (hot, cold):
+        sim.advance(0.5)
+    st = hot.state
+    ball = st.phase == OBJECT
+    given = e_ball0.sum() - float((st.h[ball] * st.m_th[ball].astype(np.float64)).sum())
+    melted = float((st.m[~ball].astype(np.float64) * st.w[~ball]).sum())
+    assert cold.state.bodies.X[0][2] - st.bodies.X[0][2] > 0.015
+    assert (st.phase == WATER).sum() > 20
+    assert st.rho[st.phase == WATER].mean() > 700.0  # water, not snow (400): pooled, partly at the surface
+    assert melted * L <= given * 1.005 and melted * L > 0.7 * given

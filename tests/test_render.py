@@ -48,3 +48,19 @@ def test_render_of_a_folder_without_frames_fails_cleanly(tmp_path, capsys):
     assert main(["render", str(tmp_path), "--quiet", "--engine", "matplotlib"]) == 2
     err = capsys.readouterr().err
     assert "no frames" in err and "Traceback" not in err
+
+
+def test_render_by_liquid_fraction(small_run, tmp_path, capsys):
+    """--color liquid: a run without melting says why it cannot; the melt scene's water is drawn blue
+    (w = 1) beside near-white dry snow (w = 0)."""
+    assert main(["render", str(small_run), "--quiet", "--engine", "matplotlib", "--color", "liquid",
+                 "--no-video"]) == 2
+    assert "melting.enabled = false" in capsys.readouterr().err
+    out = tmp_path / "melt"
+    assert main(["run", "melt", "--out", str(out), "--duration", "0.4", "--fps", "5", "--quiet"]) == 0
+    assert main(["render", str(out), "--quiet", "--color", "liquid", "--no-video"]) == 0
+    import matplotlib.image as mpimg
+
+    px = mpimg.imread(sorted((out / "render").glob("frame_*.png"))[-1])[..., :3].reshape(-1, 3)
+    assert ((px[:, 2] > 0.7) & (px[:, 0] < 0.2)).sum() > 100  # water blue
+    assert ((px[:, 0] > 0.85) & (px[:, 1] > 0.85) & (px[:, 2] > 0.9)).sum() > 1000  # dry snow (and background)

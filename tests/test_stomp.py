@@ -130,3 +130,24 @@ def test_render_frames_and_metrics_plot(stomp_run, capsys):
     summary = json.loads((stomp_run / "summary.json").read_text())
     adh = summary["adhesion"]
     assert adh["final"]["frame"] == 120 and adh["max_attached_mass"]["shoe"]["value"] > 0
+
+
+@pytest.fixture(scope="module")
+def wet_stomp_run(tmp_path_factory):
+    """The built-in ``wet-stomp`` up to 1.1 s: lifted and held, before the knock."""
+    out = tmp_path_factory.mktemp("wet-stomp") / "run"
+    assert main(["run", "wet-stomp", "--out", str(out), "--quiet", "--duration", "1.1"]) == 0
+    return out
+
+
+def test_wet_stomp_carries_more_snow_on_the_sole_than_stomp(stomp_run, wet_stomp_run):
+    """At 0 °C under a +30 °C sole a film melts (melting.enabled): capillary bonds (up to 3x the dry
+    sintering, docs/physics.md#wet-snow) hold more snow on the lifted sole than in ``stomp`` (-1 °C,
+    dry), over the whole time it is held up (0.85-1.1 s).  Measured: 26.9 g at most in stomp,
+    59.8 g in wet-stomp (36.8 g with stomp's pressure force set to wet-stomp's 'symmetric')."""
+    dry, wet = read_metrics(stomp_run / "metrics.csv"), read_metrics(wet_stomp_run / "metrics.csv")
+    held = lambda m: (m["time"] > LIFT_END) & (m["time"] < 1.1)  # noqa: E731
+    assert wet["attached_mass[shoe]"][held(wet)].min() > 1.3 * dry["attached_mass[shoe]"][held(dry)].max()
+    assert wet["melted_mass"][-1] > 0.0 and "melted_mass" not in dry
+    summary = json.loads((wet_stomp_run / "summary.json").read_text())
+    assert summary["melting"]["melted_mass_kg"] == pytest.approx(wet["melted_mass"][-1], rel=1e-6)

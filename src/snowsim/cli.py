@@ -74,8 +74,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="blender: the snow surface and the bodies rendered by Blender (Cycles); matplotlib: the "
                          "particles as discs, with the temperature and metrics plots; auto (default): blender "
                          "where it is found, else matplotlib")
-    rd.add_argument("--color", choices=("snow", "temperature"), default="snow",
-                    help="Blender: white snow, or coloured by temperature with the paper's map (default snow)")
+    rd.add_argument("--color", choices=("snow", "temperature", "liquid"), default=None,
+                    help="Blender: white 'snow' (its default) or 'temperature' (the paper's map); matplotlib: "
+                         "'temperature' (its default) or 'liquid' (the liquid fraction of a melting run)")
     rd.add_argument("--blender", metavar="PATH",
                     help="the Blender executable, or a Python with the bpy module (default: $SNOWSIM_BLENDER, "
                          "then `blender` on the PATH)")
@@ -337,6 +338,8 @@ def _cmd_render(args) -> int:
                       EXIT_INPUT)
     from .export import ExportError, check_available
 
+    if engine == "auto" and args.color == "liquid":
+        engine = "matplotlib"  # the only engine that colours by the liquid fraction yet
     if engine == "auto":
         from .render_blender import find_blender
 
@@ -349,6 +352,8 @@ def _cmd_render(args) -> int:
         if engine == "matplotlib" and not args.quiet:
             print("snowsim: rendering the particles with matplotlib (Blender or pysplashsurf not found; "
                   "--engine blender renders the snow surface)", file=sys.stderr)
+    if engine == "blender" and args.color == "liquid":
+        return _error("--color liquid is not yet available with --engine blender: use --engine matplotlib", EXIT_INPUT)
     try:
         if engine == "blender":
             from .render_blender import render_blender
@@ -358,14 +363,15 @@ def _cmd_render(args) -> int:
             except ExportError:
                 return _error("--engine blender renders the snow surface, which needs pysplashsurf: "
                               "pip install -e '.[export]'", EXIT_INPUT)
-            written = render_blender(args.out, args.tmin, args.tmax, every=args.every, colour=args.color,
+            written = render_blender(args.out, args.tmin, args.tmax, every=args.every, colour=args.color or "snow",
                                      blender=args.blender, samples=args.samples, progress=not args.quiet,
                                      video=not args.no_video)
         else:
             from .render import render_run
 
             written = render_run(args.out, args.tmin, args.tmax, every=args.every, progress=not args.quiet,
-                                 video=not args.no_video)
+                                 video=not args.no_video,
+                                 colour="liquid" if args.color == "liquid" else "temperature")
     except RenderError as e:
         return _error(str(e), EXIT_INPUT)
     except ImportError as e:

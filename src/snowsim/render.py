@@ -34,6 +34,16 @@ def temperature_colours(T, t_min, t_max):
     return rgb
 
 
+DRY_RGB = np.array([0.92, 0.94, 0.97])
+WET_RGB = np.array([0.05, 0.30, 0.85])
+
+
+def liquid_colours(w):
+    """RGB (n, 3): near-white dry snow (w = 0) to deep blue water (w = 1), linear in w."""
+    u = np.clip(np.asarray(w, dtype=np.float64), 0.0, 1.0)[:, None]
+    return (1.0 - u) * DRY_RGB + u * WET_RGB
+
+
 def _camera(lo, hi, azimuth=35.0, elevation=25.0):
     az, el = math.radians(azimuth), math.radians(elevation)
     d = np.array([math.cos(el) * math.sin(az), -math.cos(el) * math.cos(az), math.sin(el)])  # towards the camera
@@ -117,8 +127,11 @@ def scene_range(cfg: dict, T0):
     return (lo, hi) if hi > lo else (lo - 1.0, hi + 1.0)
 
 
-def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, progress=True, video=True):
-    """Render the frames of the run in ``out``; returns the paths written (dict)."""
+def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, progress=True, video=True,
+               colour="temperature"):
+    """Render the frames of the run in ``out``; returns the paths written (dict).  colour:
+    ``"temperature"`` (the paper's map) or ``"liquid"`` (the liquid fraction w of a run with
+    melting.enabled; objects grey); RenderError when the frames have no w."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -133,6 +146,9 @@ def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, prog
     hi = np.asarray(cfg["domain"]["max"], dtype=float)
     spacing, fps = float(cfg["snow"]["spacing"]), float(cfg["simulation"]["fps"])
     f0 = read_frame(frames[0])
+    if colour == "liquid" and "w" not in f0:
+        raise RenderError(f"{frames[0]}: no liquid fraction w in the frames (the run had melting.enabled = false): "
+                          "render with --color temperature")
     T0 = f0["T"] if "T" in f0 else np.zeros(len(f0["x"]))
     t_min, t_max = colour_range(cfg, T0, t_min, t_max)
     right, up, toward = _camera(lo, hi)
@@ -164,18 +180,27 @@ def render_run(out, t_min=None, t_max=None, every=1, width=960, height=720, prog
         px_per_m = ax.transData.transform([[1.0, 0.0]])[0, 0] - ax.transData.transform([[0.0, 0.0]])[0, 0]
         marker = (spacing * px_per_m * 72.0 / dpi) ** 2  # points^2 of a disc one spacing wide
         _draw_box(ax, lo, hi, right, up)
-        rgb = temperature_colours(T, t_min, t_max)
+        if colour == "liquid":
+            rgb = liquid_colours(f["w"])
+            rgb[obj] = 0.5
+        else:
+            rgb = temperature_colours(T, t_min, t_max)
         o = order
         ax.scatter((x[o] @ right), (x[o] @ up), s=np.where(obj[o], 1.3, 1.0) * marker, c=rgb[o],
                    edgecolors=np.where(obj[o, None], [[0.1, 0.1, 0.1, 1.0]], [[0, 0, 0, 0]]),
                    linewidths=np.where(obj[o], 0.6, 0.0))
         ax.text(0.02, 0.97, f"t = {float(f['time']):.3f} s", transform=ax.transAxes, va="top", fontsize=11)
         cax = fig.add_axes([0.89, 0.15, 0.03, 0.7])
-        grad = np.linspace(t_min, t_max, 256)
-        cax.imshow(temperature_colours(grad, t_min, t_max).reshape(256, 1, 3)[::-1], aspect="auto",
-                   extent=[0, 1, t_min, t_max])
+        if colour == "liquid":
+            cax.imshow(liquid_colours(np.linspace(0.0, 1.0, 256)).reshape(256, 1, 3)[::-1], aspect="auto",
+                       extent=[0, 1, 0.0, 1.0])
+            cax.set_ylabel("liquid fraction w")
+        else:
+            grad = np.linspace(t_min, t_max, 256)
+            cax.imshow(temperature_colours(grad, t_min, t_max).reshape(256, 1, 3)[::-1], aspect="auto",
+                       extent=[0, 1, t_min, t_max])
+            cax.set_ylabel("temperature [°C]")
         cax.set_xticks([])
-        cax.set_ylabel("temperature [°C]")
         png = dest / f"frame_{k:05d}.png"
         fig.savefig(png, dpi=dpi)
         pngs.append(png)

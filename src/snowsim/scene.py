@@ -61,8 +61,9 @@ class Scene:
 
     def particle_count(self) -> int:
         """Snow plus object particles."""
-        s = self.config["snow"]["spacing"]
-        return (sum(len(region_points(r, s)) for r in self.config["regions"])
+        c = self.config
+        s = c["snow"]["spacing"]
+        return (sum(len(region_points(r, region_spacing(c, r))) for r in c["regions"])
                 + sum(len(body_points(b, s)) for b in self.config["bodies"]))
 
 
@@ -451,7 +452,7 @@ def _cross_checks(cfg: dict, file: str):
         if r["shape"] == "heightfield" and not r["height_map"] and r["wavelength"] < spacing:
             raise SceneError(file, f"{name}.wavelength", f"must be at least snow.spacing ({spacing:g} m): a surface "
                              f"feature smaller than a particle cannot be sampled; got {r['wavelength']!r}")
-        estimate = _lattice_size(r["min"], r["max"], spacing)
+        estimate = _lattice_size(r["min"], r["max"], region_spacing(cfg, r))
         total += estimate
         if total > MAX_PARTICLES:
             raise SceneError(file, name, f"would hold about {estimate:.3g} particles at spacing {spacing:g} m "
@@ -464,7 +465,7 @@ def _cross_checks(cfg: dict, file: str):
     total = 0
     for i, r in enumerate(cfg["regions"]):
         name = f"regions[{i}]"
-        pts = region_points(r, spacing)
+        pts = region_points(r, region_spacing(cfg, r))
         if len(pts) == 0:
             raise SceneError(file, name,
                              f"holds no particle at spacing {spacing:g} m (box thinner than the spacing)")
@@ -498,17 +499,32 @@ def _check_melting(cfg: dict, file) -> None:
     starts above its melting point (snow that warm would be water)."""
     melt = cfg["melting"]
     if not melt["enabled"]:
+        for i, r in enumerate(cfg["regions"]):
+            if r["liquid_fraction"] > 0.0:
+                raise SceneError(file, f"regions[{i}].liquid_fraction", f"needs melting.enabled = true (got "
+                                 f"{r['liquid_fraction']!r} with the dry snow model)")
         return
     if not cfg["heat"]["enabled"]:
         raise SceneError(file, "melting.enabled", "needs heat.enabled = true (melting is driven by the heat model)")
     if cfg["snow"]["viscosity"]["model"] == "paper":
         raise SceneError(file, "snow.viscosity.model", "'paper' with melting.enabled is not yet available: the wet "
                          "law scales 'papanastasiou' or 'biviscous'")
+    if cfg["snow"]["pressure_force"] == "conservative":
+        raise SceneError(file, "snow.pressure_force", "'conservative' with melting.enabled is not yet available: "
+                         "its poly6 gradient pairs up the 2.5x denser meltwater particles (h = 2.7 of their "
+                         "spacings); set 'symmetric' (Müller's spiky gradient, docs/physics.md#meltwater)")
     t_m = melt["melting_point"]
     for i, r in enumerate(cfg["regions"]):
-        if r["temperature"] > t_m:
-            raise SceneError(file, f"regions[{i}].temperature", f"must be <= melting.melting_point ({t_m!r} °C) "
-                             f"with melting.enabled: snow warmer than that would be water; got {r['temperature']!r}")
+        w, t = r["liquid_fraction"], r["temperature"]
+        if w == 0.0 and t > t_m:
+            raise SceneError(file, f"regions[{i}].temperature", f"must be <= melting.melting_point ({t_m!r} °C) for "
+                             f"dry snow: snow warmer than that would be water (set liquid_fraction = 1); got {t!r}")
+        if 0.0 < w < 1.0 and t != t_m:
+            raise SceneError(file, f"regions[{i}].temperature", f"wet snow (liquid_fraction {w!r}) is at the melting "
+                             f"point: must be melting.melting_point ({t_m!r} °C), got {t!r}")
+        if w == 1.0 and t < t_m:
+            raise SceneError(file, f"regions[{i}].temperature", f"water (liquid_fraction 1) must be at or above "
+                             f"melting.melting_point ({t_m!r} °C), got {t!r}")
 
 
 OVERLAP_FRACTION = 0.9
@@ -638,6 +654,30 @@ def _check_memory(cfg: dict, file: str, particles: float):
     if have is not None and need > have:
         raise SceneError(file, "snow.spacing", f"a run of {particles:.4g} particles needs about {need / 1e9:.1f} GB "
                          f"of memory; this machine has {have / 1e9:.1f} GB: raise snow.spacing or shrink the regions")
+
+
+def region_spacing(cfg: dict, region: dict) -> float:
+    """The lattice spacing of a region [m]: snow.spacing, or for an initial liquid fraction w > 0
+    snow.spacing (rho_snow / rho0(w))^(1/3), so that wet snow and water start at their rest density
+    (``physics.density_multiphase``)."""
+    s = cfg["snow"]["spacing"]
+    w = region.get("liquid_fraction", 0.0)
+    if not w:
+        return s
+    from .physics.sph_kernels_mueller2003 import lattice_mass
+
+    snow = cfg["snow"]
+    rho_s, rho_w, h = snow["density"], cfg["melting"]["water_density"], s * snow["smoothing_ratio"]
+    rho0 = 1.0 / ((1.0 - w) / rho_s + w / rho_w)
+    # the spacing whose lattice sum of the rest volumes is 1, as the snow lattice's is by the mass's
+    # calibration: lattice_mass(rho0, spacing) = m.  (rho_s / rho0)^(1/3) s alone left water 1.4 %
+    # under-dense (the kernel sum's discreteness at 2.7 spacings per h), and it fell until compressed
+    m = lattice_mass(rho_s, s, h)
+    lo, hi = 0.8 * s * (rho_s / rho0) ** (1.0 / 3.0), 1.2 * s * (rho_s / rho0) ** (1.0 / 3.0)
+    for _ in range(60):  # lattice_mass(rho0, spacing) grows with the spacing
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if lattice_mass(rho0, mid, h) < m else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def region_points(region: dict, spacing: float):

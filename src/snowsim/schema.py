@@ -278,6 +278,8 @@ MELTING = Section(
         "capillary_peak": _nonneg("Wet snow: A, so that bonds at w_p are 1 + A times the dry ones.", 2.0, "", hi=1e3),
         # wet snow: liquid fraction at which bonds vanish (slush)
         "slush_fraction": Field("float", 0.3, "Wet snow: liquid fraction w_sl at which the bonds vanish (slush, the funicular regime).", "", lo=0.0, hi=1.0, lo_open=True),
+        # rest density of meltwater; a particle's rest density is 1 / ((1 - w) / rho_snow + w / rho_water)
+        "water_density": Field("float", 1000.0, "Rest density rho_w of meltwater; a particle of liquid fraction w has the rest density 1 / ((1 - w) / snow.density + w / rho_w) (docs/physics.md#meltwater).", "kg/m^3", lo=1.0, hi=2e4),
         # viscosity of meltwater (and the viscosity floor of wet snow) [Pa s]
         "water_viscosity": _nonneg("Viscosity mu_w of meltwater (Newtonian), added to wet snow's.", 1e-3, "Pa s", hi=1e6),
         # refrozen ice hardens: dry viscosity x (1 + H r), r = refrozen mass fraction
@@ -399,6 +401,8 @@ REGION = Section(
         "jitter": Field("float", 0.0, "Random displacement of each particle as a fraction of the spacing.", "", lo=0.0, hi=0.5),
         # initial temperature [°C]; default: snow.temperature
         "temperature": Field("float", None, "Initial temperature (default: snow.temperature).", "°C", lo=-273.15, hi=1e4),
+        # initial liquid water fraction (melting.enabled): 0 dry snow, 1 water; the lattice is packed to the mixture's rest density
+        "liquid_fraction": Field("float", 0.0, "Initial liquid (mass) fraction w (needs melting.enabled): 0 dry snow, in (0, 1) wet snow at the melting point, 1 water. The region's lattice spacing is snow.spacing (rho_snow / rho0(w))^(1/3), so it starts at its rest density.", "", lo=0.0, hi=1.0),
     },
 )
 

@@ -22,7 +22,7 @@ import numpy as np
 from .physics import OBJECT, PHASE_NAMES, SNOW
 from .physics.neighbours_grid import permute_rows
 from .rigid_bodies import RigidBodies, mass_properties, quat_from_euler_xyz, quat_to_matrix
-from .scene import body_points, region_points
+from .scene import body_points, region_points, region_spacing
 
 __all__ = ["CORE_FIELDS", "FieldSpec", "OBJECT", "PHASE_NAMES", "SNOW", "State", "initial_particles", "merge_specs"]
 
@@ -154,14 +154,15 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
     """Initial per-particle values (float64 / int arrays by field name) and the rigid bodies of a
     validated scene configuration: the regions' snow particles, then each body's particles.
 
-    Fields: x, v, m, phase, body, id, T, k_cond, friction, q_sint, r_local (see the stages' specs).
+    Fields: x, v, m, phase, body, id, T, k_cond, friction, q_sint, r_local, w, radius (see the stages'
+    specs).
     """
     snow = config["snow"]
     rng = np.random.default_rng(seed)
     s = spacing
-    xs, vs, temps, kc, fr, rl, bod, qs = [], [], [], [], [], [], [], []
+    xs, vs, temps, kc, fr, rl, bod, qs, ws = [], [], [], [], [], [], [], [], []
     for r in config["regions"]:
-        pts = region_points(r, s)
+        pts = region_points(r, region_spacing(config, r))
         if r["jitter"] > 0:
             pts = pts + rng.uniform(-r["jitter"], r["jitter"], size=pts.shape) * s
         xs.append(pts)
@@ -172,6 +173,7 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
         qs.append(np.full(len(pts), snow["sintering"]))
         rl.append(np.zeros_like(pts))
         bod.append(np.full(len(pts), -1))
+        ws.append(np.full(len(pts), r.get("liquid_fraction", 0.0)))
     names, X0, q0, V0, W0, masses, inertias, scripts, scripted = [], [], [], [], [], [], [], [], []
     for b_index, b in enumerate(config["bodies"]):
         pts = body_points(b, s)
@@ -190,6 +192,7 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
         qs.append(np.full(len(pts), b["sintering"]))
         rl.append(local)
         bod.append(np.full(len(pts), b_index))
+        ws.append(np.zeros(len(pts)))
         names.append(b["name"])
         X0.append(com)
         q0.append(q)
@@ -215,5 +218,7 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
         "friction": np.concatenate(fr),
         "q_sint": np.concatenate(qs),
         "r_local": np.concatenate(rl),
+        "w": np.concatenate(ws),
+        "radius": np.full(n, 0.5 * s),
     }
     return initial, bodies

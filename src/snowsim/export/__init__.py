@@ -23,6 +23,9 @@ FORMATS = ("vtk", "ply", "usd")
 EXPORTED = ("x", "v", "rho", "p", "T", "material", "body", "time", "body_position", "body_orientation")
 """Frame arrays an export reads."""
 
+MELTING_EXPORTED = ("w", "refrozen")
+"""Frame arrays of a run with melting.enabled that the particle exports carry when present."""
+
 _NEEDS = {"vtk": ("meshio", "meshio"), "usd": ("pxr", "usd-core"), "surface": ("pysplashsurf", "pysplashsurf")}
 
 
@@ -255,6 +258,7 @@ class _Writers:
         n = len(f["x"])
         data = {"v": f["v"], "rho": f["rho"], "p": f["p"], "T": f["T"], "material": f["material"].astype(np.int32),
                 "body": f["body"].astype(np.int32), "id": np.arange(n, dtype=np.int32)}
+        data.update({key: f[key] for key in MELTING_EXPORTED if key in f})  # runs with melting.enabled
         t = float(f["time"])
         if "vtk" in self.formats:
             from .vtk import write_vtu
@@ -281,7 +285,7 @@ class _Writers:
                                             {"normal": surf.normals, "T": surf.T}, surf.faces, note))
         if self.usd is not None:
             self.usd.frame(t, f["x"][snow], f["v"][snow], f["T"][snow], f["rho"][snow], f["body_position"],
-                           f["body_orientation"], surf)
+                           f["body_orientation"], surf, f["w"][snow] if "w" in f else None)
 
     def flush(self):
         """The .pvd of the frames so far (ParaView can open a run that is still being exported)."""

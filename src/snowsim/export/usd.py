@@ -6,7 +6,7 @@ a multiple of 1/fps a fractional one):
 
 - ``/World/Snow`` ``UsdGeom.Points``: the snow particles, time-sampled ``points``,
   ``velocities`` [m/s], constant ``widths`` (the spacing [m]) and the vertex primvars
-  ``temperature`` [°C] and ``density`` [kg/m^3];
+  ``temperature`` [°C] and ``density`` [kg/m^3] (and ``liquid_fraction`` with melting);
 - ``/World/Bodies/<name>`` ``UsdGeom.Xform`` with time-sampled ``xformOp:translate`` (centre
   of mass [m]) and ``xformOp:orient`` (quaternion), over a ``Mesh`` child of the same name in
   the body's frame: the body moves by its transform, its points are written once;
@@ -45,6 +45,8 @@ class UsdWriter:
         pv = UsdGeom.PrimvarsAPI(self.snow)
         self.temperature = pv.CreatePrimvar("temperature", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
         self.density = pv.CreatePrimvar("density", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
+        self._pv = pv
+        self.liquid = None  # the liquid_fraction primvar, made by the first frame that has w
         self.bodies = []
         UsdGeom.Scope.Define(stage, "/World/Bodies")
         from pxr import Tf
@@ -71,9 +73,9 @@ class UsdWriter:
                 "temperature", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
         self.first = self.last = None
 
-    def frame(self, time: float, snow_x, snow_v, snow_T, snow_rho, body_X, body_q, surface=None):
-        """Time samples at ``time`` [s] (time code time x fps)."""
-        from pxr import Gf, Vt
+    def frame(self, time: float, snow_x, snow_v, snow_T, snow_rho, body_X, body_q, surface=None, snow_w=None):
+        """Time samples at ``time`` [s] (time code time x fps); snow_w: the liquid fraction (melting runs)."""
+        from pxr import Gf, Sdf, UsdGeom, Vt
 
         tc = time * self.fps
         self.first = tc if self.first is None else min(self.first, tc)
@@ -82,6 +84,11 @@ class UsdWriter:
         self.snow.GetVelocitiesAttr().Set(_vec3f(snow_v), tc)
         self.temperature.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(snow_T, dtype=np.float32)), tc)
         self.density.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(snow_rho, dtype=np.float32)), tc)
+        if snow_w is not None:
+            if self.liquid is None:
+                self.liquid = self._pv.CreatePrimvar("liquid_fraction", Sdf.ValueTypeNames.FloatArray,
+                                                     UsdGeom.Tokens.vertex)
+            self.liquid.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(snow_w, dtype=np.float32)), tc)
         for (translate, orient), X, q in zip(self.bodies, body_X, body_q, strict=True):
             translate.Set(Gf.Vec3d(*map(float, X)), tc)
             orient.Set(Gf.Quatd(float(q[0]), Gf.Vec3d(float(q[1]), float(q[2]), float(q[3]))), tc)

@@ -108,7 +108,7 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
                 continue
             a = face // 2
             sign, d = wall_face(face, x[i, a], lo[a], hi[a])
-            ov = radius - d
+            ov = radius[i] - d
             if ov <= 0.0:
                 continue
             nx = sign if a == 0 else 0.0

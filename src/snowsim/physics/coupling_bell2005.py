@@ -24,7 +24,7 @@ from . import OBJECT
 
 @njit(inline="always", cache=True)
 def pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t):
-    """Bell-2005 contact of particles i and j (radii ``radius``), seen from i.
+    """Bell-2005 contact of particles i and j (contact radii ``radius[i]``, ``radius[j]`` [m]), seen from i.
 
     Returns (overlap xi [m], n = (x_i - x_j)/|x_ij|, w = v_i - v_j [m/s], v_n = w . n [m/s],
     k_d, k_t [N s/m] of the mean mass, f_n = k_r xi - k_d v_n [N], unclamped); xi <= 0 when
@@ -34,7 +34,7 @@ def pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t):
     dy = x[i, 1] - x[j, 1]
     dz = x[i, 2] - x[j, 2]
     r = math.sqrt(dx * dx + dy * dy + dz * dz)
-    ov = 2.0 * radius - r
+    ov = radius[i] + radius[j] - r
     if ov <= 0.0 or r <= 0.0:
         return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     nx, ny, nz = dx / r, dy / r, dz / r

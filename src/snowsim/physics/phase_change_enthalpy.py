@@ -43,6 +43,11 @@ from .heat_conduction_convection import exposure_fraction
 from .sph_kernels_mueller2003 import visc_laplacian
 from .viscosity_herschel_bulkley import GAMMA_FLOOR, shear_rate
 
+WATER_FRACTION = 1.0 - 1e-6
+"""A particle with at least this liquid fraction is water (phase ``WATER``): less than a millionth
+of its mass ice.  Not 1 exactly: water cooled by rounding-level conduction at 0 °C would flicker
+between the phases."""
+
 
 @njit(inline="always", cache=True)
 def melting_point(p, t_m0, slope):
@@ -62,19 +67,22 @@ def temperature_and_liquid(h, t_m, c_i, c_w, latent):
 
 
 @njit(cache=True)
-def initial_enthalpy(T, w, phase, c_p, t_m0, c_i, latent, h):
-    """h of a state at rest (p = 0): snow c_i T + w L (T <= T_m0; w > 0 only at T_m0), objects c_p T."""
+def initial_enthalpy(T, w, phase, c_p, t_m0, c_i, c_w, latent, h):
+    """h of a state at rest (p = 0): snow c_i T + w L (w > 0 only at T_m0), water above T_m0
+    c_i T_m0 + L + c_w (T - T_m0); objects c_p T."""
     for i in range(T.shape[0]):
         if phase[i] == OBJECT:
             h[i] = c_p[i] * T[i]
         else:
-            h[i] = c_i * min(T[i], t_m0) + w[i] * latent
+            h[i] = c_i * min(T[i], t_m0) + w[i] * latent + c_w * max(T[i] - t_m0, 0.0)
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def enthalpy_rate(x, m, rho, T, lam, m_th, c_ref, nbr_start, nbr, l, lap_coef, rho0, f_flat, f_lone, conv_rate,
-                  t_air, exposure, dhdt):
-    """dhdt[i] = conduction + convection [W/kg] (module doc); exposure[i] = o_i (as ``heat_rate``).
+def enthalpy_rate(x, m, rho, fill, T, lam, m_th, c_ref, nbr_start, nbr, l, lap_coef, rho0, f_flat, f_lone,
+                  conv_rate, t_air, exposure, dhdt):
+    """dhdt[i] = conduction + convection [W/kg] (module doc); exposure[i] = o_i (as ``heat_rate``) from
+    the kernel fill ``fill`` [kg/m^3] against rho0 (the snow-equivalent density rho_hat of
+    ``density_multiphase``; rho for a single phase).
 
     lam: thermal conductivity [W/(m K)]; m_th: thermal mass [kg]; c_ref: the heat capacity that
     turns the convection rate into an enthalpy rate [J/(kg K)]; l, lap_coef: the heat kernel's
@@ -94,7 +102,7 @@ def enthalpy_rate(x, m, rho, T, lam, m_th, c_ref, nbr_start, nbr, l, lap_coef, r
             if r2 < l2:
                 r = math.sqrt(r2)
                 acc += 0.5 * (li + lam[j]) * m[j] / rho[j] * (T[j] - ti) * visc_laplacian(r, l, lap_coef)
-        o = exposure_fraction(1.0 - rho[i] / rho0, f_flat, f_lone)
+        o = exposure_fraction(1.0 - fill[i] / rho0, f_flat, f_lone)
         exposure[i] = o
         dhdt[i] = m[i] / rho[i] * acc / m_th[i] + c_ref[i] * conv_rate * o * (t_air - ti)
 
@@ -103,7 +111,7 @@ def enthalpy_rate(x, m, rho, T, lam, m_th, c_ref, nbr_start, nbr, l, lap_coef, r
 def phase_change(h, dhdt, dt, p, phase, c_p, t_m0, slope, c_i, c_w, latent, T, w, refrozen, t_melt):
     """h += dt dh/dt; then T, w, the refrozen fraction, the melting point and the phase from h and p.
 
-    slope = beta f_c [K/Pa]; snow becomes WATER when w reaches 1 and SNOW again when it drops below;
+    slope = beta f_c [K/Pa]; snow becomes WATER when w reaches ``WATER_FRACTION`` and SNOW again below;
     t_melt[i]: T_m(p_i) [°C] (objects: NaN-free 0, unused).
     """
     for i in prange(h.shape[0]):
@@ -125,7 +133,7 @@ def phase_change(h, dhdt, dt, p, phase, c_p, t_m0, slope, c_i, c_w, latent, T, w
         T[i] = t_new
         w[i] = w_new
         t_melt[i] = tm
-        phase[i] = WATER if w_new >= 1.0 else SNOW
+        phase[i] = WATER if w_new >= WATER_FRACTION else SNOW
 
 
 @njit(cache=True)

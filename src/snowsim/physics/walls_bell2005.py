@@ -46,7 +46,8 @@ def wall_face(face, xa, lo_a, hi_a):
 def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, zeta_t, acc):
     """acc[i] += (f_n + f_d + f_u) / m_i summed over the walled faces [m/s^2].
 
-    walled: shape (6,), 1 where face (x-, x+, y-, y+, z-, z+) is a wall.
+    walled: shape (6,), 1 where face (x-, x+, y-, y+, z-, z+) is a wall; radius: each particle's
+    contact radius [m], (n,).
     """
     for i in prange(x.shape[0]):
         mi = m[i]
@@ -57,7 +58,7 @@ def wall_contact_acceleration(x, v, m, lo, hi, walled, radius, k_r, zeta, mu_f, 
                 continue
             a = face // 2
             sign, d = wall_face(face, x[i, a], lo[a], hi[a])
-            xi = radius - d
+            xi = radius[i] - d
             if xi <= 0.0:
                 continue
             vn = v[i, a] * sign

@@ -23,6 +23,7 @@ from .contacts import (
 from .heat import HeatRate, TemperatureUpdate
 from .integrator import CommitVelocity, Drift, Kick, Kinematics, SimulationError, TimeStep
 from .melting import EnthalpyRate, PhaseChange, WetSintering, WetYieldLaw
+from .multiphase import DensityMultiphase, EquationOfStateMultiphase, ImplicitPressureSolveMultiphase
 from .pressure import (
     Density,
     EquationOfState,
@@ -56,7 +57,8 @@ PRESSURE_FORCES = {"symmetric": PressureGravity, "mueller2003": PressureGravity,
 
 
 def _explicit_pressure(model, plan: Plan):
-    plan.forces += [EquationOfState(model.sph, model.pressure)]
+    eos = EquationOfState if model.melting is None else EquationOfStateMultiphase  # snow and meltwater
+    plan.forces += [eos(model.sph, model.pressure)]
     return [PRESSURE_FORCES[model.pressure.form](model.sph, model.pressure, model.time)]
 
 
@@ -66,7 +68,9 @@ IMPLICIT_PRESSURE_FORCES = {"symmetric": ImplicitPressureSolve, "mueller2003": I
 
 
 def _implicit_pressure(model, plan: Plan):
-    plan.solves.append(("pressure", IMPLICIT_PRESSURE_FORCES[model.pressure.form](model.sph, model.pressure)))
+    solve = (IMPLICIT_PRESSURE_FORCES[model.pressure.form] if model.melting is None
+             else ImplicitPressureSolveMultiphase)  # snow and meltwater (stages.multiphase)
+    plan.solves.append(("pressure", solve(model.sph, model.pressure)))
     return [Gravity(model.sph, model.pressure, model.time)]
 
 
@@ -140,7 +144,8 @@ def build(model) -> list[Stage]:
     pressure = PRESSURE_SOLVERS[model.pressure_solver](model, plan)
     contacts = CONTACT_SOLVERS[model.contact_solver](model, plan, bodies)
     viscosity = VISCOSITY_INTEGRATIONS[model.viscosity.implicit](model, plan, bodies) if visc_on else []
-    forces = [CellSort(sph), Density(sph, model.pressure), *plan.forces, PairGradients(sph, visc_on and bodies),
+    density = Density if model.melting is None else DensityMultiphase
+    forces = [CellSort(sph), density(sph, model.pressure), *plan.forces, PairGradients(sph, visc_on and bodies),
               *pressure]
     if model.sintering_enabled:
         forces.append(Sintering(sph, model.sintering) if model.melting is None

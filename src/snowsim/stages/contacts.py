@@ -29,16 +29,18 @@ from .sph import SPHParams
 
 FRICTION = FieldSpec("friction", 0, "real", "", "contact friction coefficient (0 for snow: a pair takes the larger)",
                      True)
+RADIUS = FieldSpec("radius", 0, "float64", "m", "contact radius: s/2 (meltwater packs closer, "
+                   "stages.multiphase)", True)
 
 
 @dataclass(frozen=True)
 class ContactParams:
     """Bell-2005 contact law of walls and snow-object pairs (static).
 
-    radius: contact radius s/2 [m]; k_r: spring stiffness domain.wall.stiffness * s [N/m]; zeta,
-    zeta_t: normal and tangential damping ratios; wall_friction: Coulomb coefficient of the walls
-    (a pair takes the larger of its particles' ``friction``); contact_factor: explicit step bound
-    as a fraction of sqrt(m / k_r).
+    radius: contact radius s/2 of dry snow and objects [m] (each particle's: the ``radius`` field);
+    k_r: spring stiffness domain.wall.stiffness * s [N/m]; zeta, zeta_t: normal and tangential
+    damping ratios; wall_friction: Coulomb coefficient of the walls (a pair takes the larger of its
+    particles' ``friction``); contact_factor: explicit step bound as a fraction of sqrt(m / k_r).
     """
 
     radius: float
@@ -96,6 +98,7 @@ class WallContacts(Stage):
     contacts' buffer."""
 
     name = "wall_contacts"
+    fields = (RADIUS,)
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers | None = None):
         self.sph, self.c, self.b = sph, contact, buffers
@@ -103,7 +106,7 @@ class WallContacts(Stage):
 
     def apply(self, state, step: StepData):
         sph, c = self.sph, self.c
-        wall_contact_acceleration(state.x, state.v, state.m, sph.lo, sph.hi, sph.walled, c.radius, c.k_r, c.zeta,
+        wall_contact_acceleration(state.x, state.v, state.m, sph.lo, sph.hi, sph.walled, state.radius, c.k_r, c.zeta,
                                   c.wall_friction, c.zeta_t, self._target(state))
 
     def limits(self, state, step):
@@ -117,7 +120,7 @@ class PairContacts(Stage):
     contacts' buffer, the force on object particles into step.object_force."""
 
     name = "pair_contacts"
-    fields = (FRICTION,)
+    fields = (FRICTION, RADIUS)
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers | None = None):
         self.sph, self.c = sph, contact
@@ -128,7 +131,7 @@ class PairContacts(Stage):
 
     def apply(self, state, step: StepData):
         c = self.c
-        coupling_forces(state.x, state.v, state.m, state.phase, state.friction, step.nbr_start, step.nbr, c.radius,
+        coupling_forces(state.x, state.v, state.m, state.phase, state.friction, step.nbr_start, step.nbr, state.radius,
                         c.k_r, c.zeta, c.zeta_t, self._target(state), self._force_obj)
         step.object_force = self._force_obj
 
@@ -138,7 +141,7 @@ class ImplicitContactSolve(Stage):
     step.contacts = its linearisation (``ContactLinearisation``)."""
 
     name = "implicit_contacts"
-    fields = (FRICTION,)
+    fields = (FRICTION, RADIUS)
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers):
         self.sph, self.c, self.b = sph, contact, buffers
@@ -152,7 +155,7 @@ class ImplicitContactSolve(Stage):
         b, c, sph = self.b, self.c, self.sph
         v_out = self._v_out
         implicit_contact_velocity(state.x, b.v0, step.v_star, state.m, state.phase, state.friction, step.nbr_start,
-                                  step.nbr, c.radius, c.k_r, c.zeta, c.zeta_t, sph.lo, sph.hi, sph.walled,
+                                  step.nbr, state.radius, c.k_r, c.zeta, c.zeta_t, sph.lo, sph.hi, sph.walled,
                                   c.wall_friction, b.acc_c, step.dt, v_out, self._lin.amat, self._lin.minv)
         self._v_out = step.v_star  # the two velocity buffers swap roles
         step.v_star = v_out
@@ -165,6 +168,7 @@ class ImplicitContactReaction(Stage):
     end-of-step velocity."""
 
     name = "contact_reaction"
+    fields = (RADIUS,)
 
     def __init__(self, contact: ContactParams, buffers: ImplicitContactBuffers):
         self.c, self.b = contact, buffers
@@ -172,7 +176,7 @@ class ImplicitContactReaction(Stage):
     def apply(self, state, step: StepData):
         c, b = self.c, self.b
         implicit_contact_reaction(state.x, b.v0, state.v, state.m, state.phase, state.friction, step.nbr_start,
-                                  step.nbr, c.radius, c.k_r, c.zeta, c.zeta_t, step.dt, step.object_force, b.damp)
+                                  step.nbr, state.radius, c.k_r, c.zeta, c.zeta_t, step.dt, step.object_force, b.damp)
         step.object_damping = b.damp
 
 

@@ -17,12 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..physics import OBJECT
+from ..physics import OBJECT, WATER
+from ..physics import density_multiphase as mdp
 from ..physics import phase_change_enthalpy as pce
 from ..physics.heat_conduction_convection import air_temperature
 from ..state import FieldSpec
 from .base import Stage, StepData
 from .heat import HeatParams, HeatRate
+from .multiphase import MULTIPHASE_FIELDS
 from .sintering import Sintering, SinteringParams
 from .sph import SPHParams
 from .viscosity import ViscosityParams, YieldLaw
@@ -36,7 +38,9 @@ class MeltingParams:
     ice [°C]; slope: beta f_c, the drop of the melting point per pascal of SPH pressure [K/Pa];
     w_soft: e-folding liquid fraction of the wet strength; w_peak, peak, w_slush: the capillary
     bonding g(w); mu_water: meltwater viscosity [Pa s]; hardening, bonding: the factors
-    (1 + H r), (1 + B r) of refrozen snow; alpha_max: the largest thermal diffusivity of any
+    (1 + H r), (1 + B r) of refrozen snow; rho_snow, rho_water: the rest densities of dry snow
+    and of meltwater [kg/m^3] (``physics.density_multiphase``); radius: the contact radius s/2 of
+    dry snow [m]; alpha_max: the largest thermal diffusivity of any
     pair, lam_max / min(rho c) [m^2/s] (the time-step limit).
     """
 
@@ -52,6 +56,9 @@ class MeltingParams:
     mu_water: float
     hardening: float
     bonding: float
+    rho_snow: float
+    rho_water: float
+    radius: float
     alpha_max: float
 
     @classmethod
@@ -62,7 +69,8 @@ class MeltingParams:
                    t_m0=m["melting_point"], slope=m["pressure_coefficient"] * m["contact_stress_factor"],
                    w_soft=m["softening_fraction"], w_peak=m["capillary_fraction"], peak=m["capillary_peak"],
                    w_slush=m["slush_fraction"], mu_water=m["water_viscosity"], hardening=m["refreeze_hardening"],
-                   bonding=m["refreeze_bonding"],
+                   bonding=m["refreeze_bonding"], rho_snow=c["snow"]["density"], rho_water=m["water_density"],
+                   radius=0.5 * c["snow"]["spacing"],
                    alpha_max=float(lam.max(initial=0.0) / vol_c.min()) if len(lam) else 0.0)
 
 
@@ -77,7 +85,8 @@ def thermal_properties(c: dict, initial: dict) -> tuple[np.ndarray, np.ndarray]:
 
 
 def initial_fields(c: dict, initial: dict, spacing: float) -> dict:
-    """The enthalpy model's initial per-particle values: lam, m_th, c_p, w, refrozen, h (at p = 0)."""
+    """The enthalpy model's initial per-particle values: lam, m_th, c_p, w, refrozen, h (at p = 0),
+    and the rest density and snow-equivalent mass of the multiphase density (rho0, m_hat)."""
     m = c["melting"]
     body = initial["body"]
     n = len(body)
@@ -87,11 +96,17 @@ def initial_fields(c: dict, initial: dict, spacing: float) -> dict:
     for b, spec in enumerate(c["bodies"]):
         m_th[body == b] = spec["density"] * spacing**3
         c_p[body == b] = spec["heat_capacity"]
-    w = np.zeros(n)
+    w = np.asarray(initial["w"], dtype=np.float64)
     h = np.zeros(n)
     pce.initial_enthalpy(np.asarray(initial["T"], dtype=np.float64), w, initial["phase"], c_p, m["melting_point"],
-                         m["ice_heat_capacity"], m["latent_heat"], h)
-    return {"lam": lam, "m_th": m_th, "c_p": c_p, "w": w, "refrozen": np.zeros(n), "h": h, "t_melt": np.zeros(n)}
+                         m["ice_heat_capacity"], m["water_heat_capacity"], m["latent_heat"], h)
+    rho0, m_hat, radius = np.zeros(n), np.zeros(n), np.zeros(n)
+    mdp.rest_density(w, initial["phase"], c["snow"]["density"], m["water_density"], np.asarray(initial["m"], float),
+                     0.5 * spacing, rho0, m_hat, radius)
+    phase = np.where(initial["phase"] == OBJECT, OBJECT, np.where(w >= 1.0, WATER, initial["phase"])).astype(np.int8)
+    return {"lam": lam, "m_th": m_th, "c_p": c_p, "w": w, "refrozen": np.zeros(n), "h": h,
+            "t_melt": np.full(n, m["melting_point"]), "rho0": rho0, "m_hat": m_hat, "phase": phase,
+            "radius": radius}
 
 
 ENTHALPY_FIELDS = (
@@ -110,7 +125,7 @@ class EnthalpyRate(HeatRate):
 
     name = "enthalpy_rate"
     fields = (
-        *ENTHALPY_FIELDS,
+        *ENTHALPY_FIELDS, *MULTIPHASE_FIELDS,
         FieldSpec("dhdt", 0, "float64", "W/kg", "enthalpy rate of the step", False),
         FieldSpec("exposure", 0, "real", "", "fraction of the particle open to the air", False),
     )
@@ -122,7 +137,8 @@ class EnthalpyRate(HeatRate):
     def apply(self, state, step: StepData):
         p = self.p
         t_air = air_temperature(p.air_temperature_curve, p.air_temperature, state.time)
-        pce.enthalpy_rate(state.x, state.m, state.rho, state.T, state.lam, state.m_th, state.c_p, step.nbr_start,
+        pce.enthalpy_rate(state.x, state.m, state.rho, state.rho_hat, state.T, state.lam, state.m_th, state.c_p,
+                          step.nbr_start,
                           step.nbr, p.radius, p.lap_coef, self.sph.rho0, p.exposure_flat, p.exposure_lone,
                           p.convection_rate, t_air, state.exposure, state.dhdt)
 
@@ -132,11 +148,11 @@ class EnthalpyRate(HeatRate):
 
 
 class PhaseChange(Stage):
-    """h += dt dh/dt; T, w, refrozen, the melting point and the phase from h and the pressure;
-    replaces temperature."""
+    """h += dt dh/dt; T, w, refrozen, the melting point and the phase from h and the pressure, and
+    the rest density of the new mixture; replaces temperature."""
 
     name = "phase_change"
-    fields = (*ENTHALPY_FIELDS,
+    fields = (*ENTHALPY_FIELDS, *MULTIPHASE_FIELDS,
               FieldSpec("t_melt", 0, "real", "°C", "melting point at the particle's pressure", True))
 
     def __init__(self, params: MeltingParams):
@@ -146,6 +162,8 @@ class PhaseChange(Stage):
         p = self.p
         pce.phase_change(state.h, state.dhdt, step.dt, state.p, state.phase, state.c_p, p.t_m0, p.slope, p.c_ice,
                          p.c_water, p.latent, state.T, state.w, state.refrozen, state.t_melt)
+        mdp.rest_density(state.w, state.phase, p.rho_snow, p.rho_water, state.m, p.radius, state.rho0, state.m_hat,
+                         state.radius)
 
 
 class WetYieldLaw(YieldLaw):
