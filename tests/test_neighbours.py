@@ -36,6 +36,29 @@ def test_neighbour_list_equals_brute_force(seed, dtype, cells_per_h):
     assert grid.stride > 51  # the 51 coincident points overflowed the first 48 slots: the rescan ran
 
 
+def test_a_particle_with_exactly_stride_neighbours_keeps_them_all():
+    """A particle with exactly as many neighbours as the scan has slots (48, self included), and
+    candidates beyond h scanned after its last neighbour: the scan writes every candidate to the next
+    free slot, so the last slot ends up holding one of those; a count equal to the stride must
+    rescan (it did not: the 48th neighbour was replaced by a particle beyond h)."""
+    h = 0.05
+    centre = np.array([0.2, 0.2, 0.2])  # on a cell corner (cells of h/2): the scan reaches z < 0.275
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(47, 3))
+    inside = centre + 0.45 * h * d / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(0.2, 1.0, (47, 1))
+    # beyond h of every inside point and of each other, in the last z-row of cells the scan visits
+    outside = np.array([[a, b, 0.274] for a in (0.16, 0.2, 0.27) for b in (0.16, 0.2, 0.27)])
+    x = np.concatenate([[centre], inside, outside])
+    grid = NeighbourGrid(np.zeros(3), np.full(3, 0.4), h, len(x), np.float64)
+    xs = np.ascontiguousarray(x[grid.sort(x)])
+    i = int(np.argmin(np.linalg.norm(xs - centre, axis=1)))
+    ns, nb = grid.build(xs)
+    assert ns[i + 1] - ns[i] == 48
+    got = set(nb[ns[i]:ns[i + 1]].tolist())
+    want = set(np.nonzero(((xs - xs[i]) ** 2).sum(1) < h * h)[0].tolist())
+    assert len(want) == 48 and got == want
+
+
 def test_cell_start_brackets_each_cell():
     rng = np.random.default_rng(5)
     x = rng.uniform(0, 1, size=(400, 3))

@@ -118,8 +118,8 @@ def _row_range(cell_start, base, cx, nx, reach):
 def scan_neighbours(x, cell_start, lo, inv_cell, dims, reach, h2, stride, nbr_count, slots):
     """Find every j (self included) with |x_i - x_j|^2 < h2 in the (2 reach + 1)^3 cells around i.
 
-    nbr_count[i] = how many; the first ``stride`` of them go to
-    slots[i * stride : (i + 1) * stride] (a count above stride means: grow and rescan).
+    nbr_count[i] = how many; the first ``stride - 1`` of them are sure to be in
+    slots[i * stride : (i + 1) * stride] (a count of stride or more means: grow and rescan).
 
     Branch-free: every candidate is written to the next free slot and the slot
     is kept (k += 1) only if it is within h.  About a third of the candidates
@@ -127,7 +127,7 @@ def scan_neighbours(x, cell_start, lo, inv_cell, dims, reach, h2, stride, nbr_co
     this ran 1.11-1.32x faster on the stomp scene (docs/performance.md).
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
-    last = stride - 1  # past the stride the last slot is overwritten: the count then forces a rescan
+    last = stride - 1  # from the stride on the last slot is overwritten: a count >= stride forces a rescan
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         cx = _cell_axis(xi, lo[0], inv_cell, nx)
@@ -210,7 +210,10 @@ class NeighbourGrid:
         args = (x, self.cell_start, self.lo, self.inv_cell, self.dims, self.reach, self.h2)
         scan_neighbours(*args, self.stride, self.nbr_count, self.slots)
         total, largest = exclusive_scan(self.nbr_count, self.nbr_start)
-        if largest > self.stride:  # a crowded particle: more slots for everyone, scan again
+        # a crowded particle: more slots for everyone, scan again.  At a count of exactly `stride` the
+        # last slot may hold a later candidate beyond h (the scan writes every candidate to the next
+        # free slot, the last one over and over), so that count is a rescan too
+        if largest >= self.stride:
             self.stride = int(largest * 1.25) + 8
             self.slots = np.zeros(self.stride * x.shape[0], dtype=np.int32)
             scan_neighbours(*args, self.stride, self.nbr_count, self.slots)
