@@ -339,3 +339,25 @@ def test_melt_scene_ball_melts_its_way_down():
     assert (st.phase == WATER).sum() > 20
     assert st.rho[st.phase == WATER].mean() > 700.0  # water, not snow (400): pooled, partly at the surface
     assert melted * L <= given * 1.005 and melted * L > 0.7 * given
+
+
+def test_a_melting_run_resumes_bit_identically(tmp_path):
+    """melt for 0.3 s, then --resume to 0.6 s: the same bytes in every frame (enthalpy, liquid and
+    refrozen fractions, rest densities and contact radii are carried in the checkpoint)."""
+    import hashlib
+
+    from snowsim.cli import main
+
+    def digest(run):
+        out = {}
+        for f in sorted((run / "frames").glob("frame_*.npz")):
+            with np.load(f) as z:
+                out.update({f"{f.stem}/{k}": hashlib.sha256(z[k].tobytes()).hexdigest() for k in z.files})
+        return out
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["run", "melt", "--out", str(a), "--quiet", "--duration", "0.6", "--fps", "10"]) == 0
+    assert main(["run", "melt", "--out", str(b), "--quiet", "--duration", "0.3", "--fps", "10"]) == 0
+    assert main(["run", "melt", "--out", str(b), "--quiet", "--duration", "0.6", "--fps", "10", "--resume"]) == 0
+    da, db = digest(a), digest(b)
+    assert "frame_00006/w" in da and da == db
