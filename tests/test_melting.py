@@ -361,3 +361,50 @@ def test_a_melting_run_resumes_bit_identically(tmp_path):
     assert main(["run", "melt", "--out", str(b), "--quiet", "--duration", "0.6", "--fps", "10", "--resume"]) == 0
     da, db = digest(a), digest(b)
     assert "frame_00006/w" in da and da == db
+
+
+def test_a_refrozen_crust_deforms_less_under_the_same_stamp():
+    """The same 225 g box dropped at 1 m/s on fresh snow and on a melt-freeze crust (refrozen
+    fraction 0.5, so 1 + 3 x 0.5 = 2.5 times the yield stress and consistency): it sinks less into
+    the crust (measured 2.1 cm against 4.5 cm).  The refreezing that makes such a crust is tested on
+    the kernel (test_refrozen_fraction_follows_freezing_and_melting): at the paper's conductivity a
+    wet layer takes seconds to freeze through, too long for this suite."""
+    sink = {}
+    for r in (0.0, 0.5):
+        sc = scene_with({**MELT, "snow": {"temperature": -2.0}, "heat": {"convection": 0.0, "air_temperature": -2.0},
+                         "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.2]},
+                         "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.06],
+                                      "refrozen_fraction": r}],
+                         "bodies": [{"name": "stamp", "shape": "box", "size": [0.05, 0.05, 0.03],
+                                     "position": [0.06, 0.06, 0.081], "density": 3000.0, "temperature": -2.0,
+                                     "velocity": [0, 0, -1.0], "sintering": 0.0}]})
+        sim = snowsim.Simulation(sc)
+        z0 = sim.state.bodies.X[0][2]
+        sim.advance(0.3)
+        sink[r] = z0 - sim.state.bodies.X[0][2]
+        assert sim.state.w.max() == 0.0  # nothing melts at -2 °C
+    assert sink[0.0] > 0.02 and sink[0.5] < 0.7 * sink[0.0], sink
+
+
+@pytest.mark.parametrize("over, field, words", [
+    ({"melting": {"enabled": True}, "snow": {"pressure_force": "conservative"}}, "snow.pressure_force",
+     "not yet available"),
+    ({"regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.1, 0.1, 0.1], "liquid_fraction": 0.5}]},
+     "regions[0].liquid_fraction", "needs melting.enabled"),
+    ({"melting": {"enabled": True}, "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.1, 0.1, 0.1],
+                                                 "temperature": 2.0}]}, "regions[0].temperature", "water"),
+    ({"melting": {"enabled": True}, "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.1, 0.1, 0.1],
+                                                 "temperature": 0.0, "liquid_fraction": 0.4,
+                                                 "refrozen_fraction": 0.7}]}, "regions[0].refrozen_fraction",
+     "1 - liquid_fraction"),
+    ({"melting": {"enabled": True}, "heat": {"enabled": False}}, "melting.enabled", "heat.enabled"),
+])
+def test_melting_scene_errors_name_the_field(over, field, words):
+    from helpers import BASE, deep_merge
+
+    from snowsim.scene import SceneError, validate
+
+    cfg = deep_merge(BASE, {"snow": {"pressure_force": "symmetric"}})
+    with pytest.raises(SceneError) as e:
+        validate(deep_merge(cfg, over), "scene.toml")
+    assert e.value.field == field and words in e.value.message and "scene.toml" in str(e.value)

@@ -500,9 +500,10 @@ def _check_melting(cfg: dict, file) -> None:
     melt = cfg["melting"]
     if not melt["enabled"]:
         for i, r in enumerate(cfg["regions"]):
-            if r["liquid_fraction"] > 0.0:
-                raise SceneError(file, f"regions[{i}].liquid_fraction", f"needs melting.enabled = true (got "
-                                 f"{r['liquid_fraction']!r} with the dry snow model)")
+            for key in ("liquid_fraction", "refrozen_fraction"):
+                if r[key] > 0.0:
+                    raise SceneError(file, f"regions[{i}].{key}", f"needs melting.enabled = true (got {r[key]!r} "
+                                     "with the dry snow model)")
         return
     if not cfg["heat"]["enabled"]:
         raise SceneError(file, "melting.enabled", "needs heat.enabled = true (melting is driven by the heat model)")
@@ -516,6 +517,9 @@ def _check_melting(cfg: dict, file) -> None:
     t_m = melt["melting_point"]
     for i, r in enumerate(cfg["regions"]):
         w, t = r["liquid_fraction"], r["temperature"]
+        if r["refrozen_fraction"] > 1.0 - w:
+            raise SceneError(file, f"regions[{i}].refrozen_fraction", f"must be <= 1 - liquid_fraction ({1.0 - w!r}): "
+                             f"refrozen ice is part of the ice; got {r['refrozen_fraction']!r}")
         if w == 0.0 and t > t_m:
             raise SceneError(file, f"regions[{i}].temperature", f"must be <= melting.melting_point ({t_m!r} °C) for "
                              f"dry snow: snow warmer than that would be water (set liquid_fraction = 1); got {t!r}")

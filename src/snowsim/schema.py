@@ -402,6 +402,8 @@ REGION = Section(
         # initial temperature [°C]; default: snow.temperature
         "temperature": Field("float", None, "Initial temperature (default: snow.temperature).", "°C", lo=-273.15, hi=1e4),
         # initial liquid water fraction (melting.enabled): 0 dry snow, 1 water; the lattice is packed to the mixture's rest density
+        # initial refrozen fraction (melting.enabled): ice that was meltwater, a melt-freeze crust
+        "refrozen_fraction": Field("float", 0.0, "Initial refrozen (mass) fraction r (needs melting.enabled): snow that melted and refroze, a melt-freeze crust, (1 + melting.refreeze_hardening r) times as strong; at most 1 - liquid_fraction.", "", lo=0.0, hi=1.0),
         "liquid_fraction": Field("float", 0.0, "Initial liquid (mass) fraction w (needs melting.enabled): 0 dry snow, in (0, 1) wet snow at the melting point, 1 water. The region's lattice spacing is snow.spacing (rho_snow / rho0(w))^(1/3), so it starts at its rest density.", "", lo=0.0, hi=1.0),
     },
 )

@@ -104,7 +104,7 @@ def initial_fields(c: dict, initial: dict, spacing: float) -> dict:
     mdp.rest_density(w, initial["phase"], c["snow"]["density"], m["water_density"], np.asarray(initial["m"], float),
                      0.5 * spacing, rho0, m_hat, radius)
     phase = np.where(initial["phase"] == OBJECT, OBJECT, np.where(w >= 1.0, WATER, initial["phase"])).astype(np.int8)
-    return {"lam": lam, "m_th": m_th, "c_p": c_p, "w": w, "refrozen": np.zeros(n), "h": h,
+    return {"lam": lam, "m_th": m_th, "c_p": c_p, "w": w, "refrozen": np.asarray(initial["refrozen"], float), "h": h,
             "t_melt": np.full(n, m["melting_point"]), "rho0": rho0, "m_hat": m_hat, "phase": phase,
             "radius": radius}
 
