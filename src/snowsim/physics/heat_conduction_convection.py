@@ -56,6 +56,27 @@ def exposure_fraction(f, f_flat, f_lone):
     return min(0.5 + 0.5 * (f - f_flat) / (f_lone - f_flat), 1.0)
 
 
+@njit(inline="always", cache=True)
+def conduction_sum(i, x, m, rho, T, coef, nbr_start, nbr, l, lap_coef):
+    """sum_j (c_i + c_j)/2 V_j (T_j - T_i) lap W_visc(r_ij, l) over i's neighbours within l, V_j = m_j / rho_j:
+    eq. (9) with the pair coefficient c (a diffusivity [m^2/s] here, a conductivity in
+    ``phase_change_enthalpy``)."""
+    l2 = l * l
+    xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+    ti, ci = T[i], coef[i]
+    acc = 0.0
+    for k in range(nbr_start[i], nbr_start[i + 1]):
+        j = nbr[k]
+        dx = xi - x[j, 0]
+        dy = yi - x[j, 1]
+        dz = zi - x[j, 2]
+        r2 = dx * dx + dy * dy + dz * dz
+        if r2 < l2:  # the heat kernel's support, tested before the square root
+            r = math.sqrt(r2)
+            acc += 0.5 * (ci + coef[j]) * m[j] / rho[j] * (T[j] - ti) * visc_laplacian(r, l, lap_coef)
+    return acc
+
+
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
 def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, f_flat, f_lone, conv_rate, t_air,
               exposure, dTdt):
@@ -64,20 +85,9 @@ def heat_rate(x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef, rho0, f_flat, f
     f_flat, f_lone: kernel-fill deficits of a flat surface and a lone particle;
     conv_rate: c A [1/s]; t_air: T_e [°C].
     """
-    l2 = l * l
     for i in prange(x.shape[0]):
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-        ti, ki = T[i], k_cond[i]
-        acc = 0.0
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            j = nbr[k]
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
-            dz = zi - x[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            if r2 < l2:  # the heat kernel's support, tested before the square root
-                r = math.sqrt(r2)
-                acc += 0.5 * (ki + k_cond[j]) * m[j] / rho[j] * (T[j] - ti) * visc_laplacian(r, l, lap_coef)
+        ti = T[i]
+        acc = conduction_sum(i, x, m, rho, T, k_cond, nbr_start, nbr, l, lap_coef)
         o = exposure_fraction(1.0 - rho[i] / rho0, f_flat, f_lone)
         exposure[i] = o
         dTdt[i] = acc + conv_rate * o * (t_air - ti)

@@ -39,8 +39,7 @@ import math
 from numba import njit, prange
 
 from . import FASTMATH, OBJECT, SNOW, WATER
-from .heat_conduction_convection import exposure_fraction
-from .sph_kernels_mueller2003 import visc_laplacian
+from .heat_conduction_convection import conduction_sum, exposure_fraction
 from .viscosity_herschel_bulkley import GAMMA_FLOOR, shear_rate
 
 WATER_FRACTION = 1.0 - 1e-6
@@ -88,20 +87,9 @@ def enthalpy_rate(x, m, rho, fill, T, lam, m_th, c_ref, nbr_start, nbr, l, lap_c
     turns the convection rate into an enthalpy rate [J/(kg K)]; l, lap_coef: the heat kernel's
     radius [m] and Laplacian factor; conv_rate: c A [1/s]; t_air: T_e [°C].
     """
-    l2 = l * l
     for i in prange(x.shape[0]):
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-        ti, li = T[i], lam[i]
-        acc = 0.0
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            j = nbr[k]
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
-            dz = zi - x[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            if r2 < l2:
-                r = math.sqrt(r2)
-                acc += 0.5 * (li + lam[j]) * m[j] / rho[j] * (T[j] - ti) * visc_laplacian(r, l, lap_coef)
+        acc = conduction_sum(i, x, m, rho, T, lam, nbr_start, nbr, l, lap_coef)
+        ti = T[i]
         o = exposure_fraction(1.0 - fill[i] / rho0, f_flat, f_lone)
         exposure[i] = o
         dhdt[i] = m[i] / rho[i] * acc / m_th[i] + c_ref[i] * conv_rate * o * (t_air - ti)
