@@ -58,7 +58,7 @@ def test_render_by_liquid_fraction(small_run, tmp_path, capsys):
     assert "melting.enabled = false" in capsys.readouterr().err
     out = tmp_path / "melt"
     assert main(["run", "melt", "--out", str(out), "--duration", "0.4", "--fps", "5", "--quiet"]) == 0
-    assert main(["render", str(out), "--quiet", "--color", "liquid", "--no-video"]) == 0
+    assert main(["render", str(out), "--quiet", "--engine", "matplotlib", "--color", "liquid", "--no-video"]) == 0
     import matplotlib.image as mpimg
 
     px = mpimg.imread(sorted((out / "render").glob("frame_*.png"))[-1])[..., :3].reshape(-1, 3)

@@ -5,7 +5,7 @@ Not imported by snowsim itself: it uses only ``bpy``, ``mathutils`` and the stan
 it runs in any Blender from 3.4 (Debian's) to 5.x.  The job (written by ``render_blender``):
 
     {"domain": [[x, y, z], [x, y, z]], "focus": [[x, y, z], [x, y, z]], "resolution": [w, h],
-     "samples": n, "colour": "snow" | "temperature",
+     "samples": n, "colour": "snow" | "temperature" | "liquid",
      "frames": [{"meshes": [{"path": "...ply", "kind": "snow" | "body"}], "png": "...png"}, ...]}
 
 Meshes are PLY files with vertex colours (``red green blue``: the temperature map); a
@@ -94,7 +94,7 @@ def _setup(job):
     ground = bpy.context.active_object
     ground.scale = (8 * radius, 8 * radius, 1.0)
     ground.data.materials.append(_material("ground", (0.25, 0.25, 0.27), False, 0.9))
-    vertex = job["colour"] == "temperature"
+    vertex = job["colour"] in ("temperature", "liquid")
     return scene, {"snow": _material("snow", (0.92, 0.94, 0.97), vertex, 0.55),
                    "body": _material("body", (0.35, 0.3, 0.28), vertex, 0.4)}
 

@@ -75,8 +75,8 @@ def _parser() -> argparse.ArgumentParser:
                          "particles as discs, with the temperature and metrics plots; auto (default): blender "
                          "where it is found, else matplotlib")
     rd.add_argument("--color", choices=("snow", "temperature", "liquid"), default=None,
-                    help="Blender: white 'snow' (its default) or 'temperature' (the paper's map); matplotlib: "
-                         "'temperature' (its default) or 'liquid' (the liquid fraction of a melting run)")
+                    help="'snow' (Blender's default: white), 'temperature' (the paper's map; matplotlib's default) "
+                         "or 'liquid' (the liquid fraction of a melting run, white to blue)")
     rd.add_argument("--blender", metavar="PATH",
                     help="the Blender executable, or a Python with the bpy module (default: $SNOWSIM_BLENDER, "
                          "then `blender` on the PATH)")
@@ -338,8 +338,6 @@ def _cmd_render(args) -> int:
                       EXIT_INPUT)
     from .export import ExportError, check_available
 
-    if engine == "auto" and args.color == "liquid":
-        engine = "matplotlib"  # the only engine that colours by the liquid fraction yet
     if engine == "auto":
         from .render_blender import find_blender
 
@@ -352,8 +350,6 @@ def _cmd_render(args) -> int:
         if engine == "matplotlib" and not args.quiet:
             print("snowsim: rendering the particles with matplotlib (Blender or pysplashsurf not found; "
                   "--engine blender renders the snow surface)", file=sys.stderr)
-    if engine == "blender" and args.color == "liquid":
-        return _error("--color liquid is not yet available with --engine blender: use --engine matplotlib", EXIT_INPUT)
     try:
         if engine == "blender":
             from .render_blender import render_blender

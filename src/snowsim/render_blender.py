@@ -26,6 +26,7 @@ import numpy as np
 from .render import (
     RenderError,
     colour_range,
+    liquid_colours,
     list_frames,
     read_frame,
     read_run_scene,
@@ -65,8 +66,8 @@ def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=
     from .progress import Progress
     from .render import _video
 
-    if colour not in ("snow", "temperature"):
-        raise RenderError(f"--color must be 'snow' or 'temperature', got {colour!r}")
+    if colour not in ("snow", "temperature", "liquid"):
+        raise RenderError(f"--color must be 'snow', 'temperature' or 'liquid', got {colour!r}")
     command = find_blender(blender)
     out = Path(out)
     paths = list_frames(out)[::max(1, every)]
@@ -78,15 +79,20 @@ def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=
         params = surface_params(cfg, None)
     except ExportError as e:
         raise RenderError(str(e)) from None
-    t_min, t_max = colour_range(cfg, read_frame(paths[0])["T"], t_min, t_max)
+    first = read_frame(paths[0])
+    if colour == "liquid" and "w" not in first:
+        raise RenderError(f"{paths[0]}: no liquid fraction w in the frames (the run had melting.enabled = false): "
+                          "render with --color snow or temperature")
+    t_min, t_max = colour_range(cfg, first["T"], t_min, t_max)
     dest = render_folder(out)
     work = dest / "blender"
     work.mkdir(exist_ok=True)
     meshes = body_meshes(cfg)
 
     def rgb(T):
-        return {k: (255 * temperature_colours(T, t_min, t_max)[:, c]).round().astype(np.uint8)
-                for c, k in enumerate(("red", "green", "blue"))}
+        """Vertex colours of a scalar: the temperature map, or with ``liquid`` the liquid fraction's."""
+        c = liquid_colours(T) if colour == "liquid" else temperature_colours(T, t_min, t_max)
+        return {k: (255 * c[:, a]).round().astype(np.uint8) for a, k in enumerate(("red", "green", "blue"))}
 
     bar = Progress(2 * len(paths), enabled=progress, rate_unit="frames/s")
     t0 = time.perf_counter()
@@ -96,6 +102,8 @@ def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=
             f = read_export_frame(p)
         except ExportError as e:
             raise RenderError(str(e)) from None
+        if colour == "liquid":  # the surface carries w where it carries T otherwise; the bodies w = 0
+            f = {**f, "T": np.where(f["body"] < 0, f["w"], 0.0).astype(f["T"].dtype)}
         snow, surf, bodies = frame_geometry(f, meshes, spacing, rho0, params)
         if i == 0:  # the snow where it starts, and the bodies wherever they go
             focus = [np.minimum(focus[0], f["x"][snow].min(0)), np.maximum(focus[1], f["x"][snow].max(0))]
@@ -104,8 +112,10 @@ def render_blender(out, t_min=None, t_max=None, every=1, colour="snow", blender=
                                         {"normal": surf.normals, **rgb(surf.T)}, surf.faces)), "kind": "snow"}]
         for bi, (m, verts, temp) in enumerate(bodies):
             focus = [np.minimum(focus[0], verts.min(0)), np.maximum(focus[1], verts.max(0))]
-            items.append({"path": str(write_ply(work / f"body_{bi}_{k:05d}.ply", verts,
-                                                rgb(np.full(len(verts), temp)), m.faces)), "kind": "body"})
+            paint = ({k: np.full(len(verts), 110, np.uint8) for k in ("red", "green", "blue")} if colour == "liquid"
+                     else rgb(np.full(len(verts), temp)))  # liquid: grey bodies, as matplotlib draws them
+            items.append({"path": str(write_ply(work / f"body_{bi}_{k:05d}.ply", verts, paint, m.faces)),
+                          "kind": "body"})
         frames.append({"meshes": items, "png": str((dest / f"frame_{i:05d}.png").resolve())})
         el = time.perf_counter() - t0
         bar.update(i + 1, float(f["time"]), (i + 1) / max(el, 1e-9), el)
