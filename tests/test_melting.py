@@ -216,10 +216,10 @@ def test_insulated_box_conserves_sensible_plus_latent_heat():
 
 
 def scene_with(over):
-    """A test scene; melting needs Müller's spiky pressure force (docs/physics.md#meltwater)."""
-    from helpers import deep_merge, scene
+    """A test scene (helpers.scene)."""
+    from helpers import scene
 
-    return scene(deep_merge({"snow": {"pressure_force": "symmetric"}}, over))
+    return scene(over)
 
 
 def test_no_melting_anywhere_below_the_melting_point():
@@ -256,7 +256,7 @@ def test_load_melts_snow_at_its_pressure_melting_point():
     assert st.x[wet, 2].mean() < st.x[~wet, 2].mean()  # the loaded bottom melts, the top does not
 
 
-WATER_BOX = {**MELT, "snow": {"pressure_force": "symmetric", "temperature": 0.0,
+WATER_BOX = {**MELT, "snow": {"temperature": 0.0,
                               "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": 30.0}},
              "melting": {"enabled": True, "water_viscosity": 30.0}, "sintering": {"enabled": False},
              "domain": {"min": [0, 0, 0], "max": [0.08, 0.08, 0.2], "wall": {"friction": 0.0}}}
@@ -289,8 +289,8 @@ def test_meltwater_has_its_own_rest_density_and_weight():
     for _ in range(40):  # averaged over 40 steps (60 ms): the block still rocks at 0.3 s
         sim.step()
         a_z.append(sim.stage("implicit_pressure").solver.a_p[_full_kernels(st, sim.model.sph.h), 2].mean())
-    # within 10 % (measured 9.09 m/s^2: the still settling block's viscous stress carries the rest); a
-    # pressure force with the snow's density would give 2.5 g
+    # within 10 % (the still settling block's viscous stress carries the rest); a pressure force with
+    # the snow's density would give 2.5 g
     assert np.mean(a_z) == pytest.approx(9.81, rel=0.1)
 
 
@@ -320,7 +320,7 @@ def test_snow_rests_on_meltwater_without_a_spurious_interface_compression():
 
 def test_melt_scene_ball_melts_its_way_down():
     """The built-in ``melt``: the +150 °C ball sinks by melting, the same ball at 0 °C only settles
-    (measured at 0.5 s: 2.9 cm against 0.8 cm; 4.7 cm against 1.1 cm at 2 s); the meltwater is
+    (measured at 0.5 s: 2.7 cm against 0.8 cm; 4.5 cm against 0.9 cm at 2 s); the meltwater is
     water particles of their own density, and the heat the ball gave up went into melting: L x
     melted mass is more than 70 % of it and not more (within 0.5 %; the box is closed and
     insulated, the water's warming takes the rest)."""
@@ -387,7 +387,7 @@ def test_a_refrozen_crust_deforms_less_under_the_same_stamp():
 
 
 @pytest.mark.parametrize("over, field, words", [
-    ({"melting": {"enabled": True}, "snow": {"pressure_force": "conservative"}}, "snow.pressure_force",
+    ({"melting": {"enabled": True}, "snow": {"pressure_force": "symmetric"}}, "snow.pressure_force",
      "not yet available"),
     ({"regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.1, 0.1, 0.1], "liquid_fraction": 0.5}]},
      "regions[0].liquid_fraction", "needs melting.enabled"),
@@ -404,7 +404,64 @@ def test_melting_scene_errors_name_the_field(over, field, words):
 
     from snowsim.scene import SceneError, validate
 
-    cfg = deep_merge(BASE, {"snow": {"pressure_force": "symmetric"}})
     with pytest.raises(SceneError) as e:
-        validate(deep_merge(cfg, over), "scene.toml")
+        validate(deep_merge(BASE, over), "scene.toml")
     assert e.value.field == field and words in e.value.message and "scene.toml" in str(e.value)
+
+
+def _settled_water(regions, settle=1.0, samples=25):
+    """A 0.12 m wide walled column (frictionless walls, Newtonian snow and water of 30 and 75 Pa s,
+    no sintering, implicit), settled for ``settle`` s, then sampled every 20 ms."""
+    sc = scene_with({"simulation": {"pressure_solver": "implicit", "contact_solver": "implicit"},
+                     "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
+                     "sintering": {"enabled": False}, "heat": {"convection": 0.0},
+                     "melting": {"enabled": True, "water_viscosity": 75.0},
+                     "snow": {"temperature": 0.0,
+                              "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": 30.0}},
+                     "regions": regions})
+    sim = snowsim.Simulation(sc)
+    sim.advance(settle)
+    for _ in range(samples):
+        sim.advance(0.02)
+        yield sim
+
+
+@pytest.mark.slow
+def test_settled_water_column_is_hydrostatic_at_its_own_density():
+    """dp/dz = -rho_w g in a settled water column 0.25 m high (8,704 particles; reference as in
+    test_settling): the slope within 10 % of rho_w g, and within 10 % after the gradient moment M
+    of the packing (measured 1.038 and M = 1.002).  With Müller's spiky force it was 0.74."""
+    from helpers import gradient_moment, interior
+
+    slopes = []
+    # at +1 °C: water at 0 °C refreezes a little where conduction takes heat from it (the deeper water's
+    # melting point is lower, and it is colder)
+    for sim in _settled_water([{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.25],
+                                "liquid_fraction": 1.0, "temperature": 1.0}]):
+        st = sim.state
+        sel = interior(st, sim.model.sph.h, np.percentile(st.x[:, 2], 99.5))
+        slopes.append(np.polyfit(st.x[sel, 2], st.p[sel], 1)[0])
+    moment = gradient_moment(st, sim.model.sph, sel)
+    assert np.all(st.phase == WATER) and st.rho[sel].mean() == pytest.approx(1000.0, rel=0.02)
+    assert -np.mean(slopes) == pytest.approx(1000.0 * 9.81, rel=0.1)
+    assert -np.mean(slopes) * moment == pytest.approx(1000.0 * 9.81, rel=0.1)
+
+
+@pytest.mark.slow
+def test_water_under_snow_carries_the_snow_at_the_interface():
+    """Snow 0.12 m over water 0.12 m, settled: the water's pressure at the interface (its layer within
+    1.5 cm below, brought to the interface by rho_w g) is the snow's weight per area within 5 %
+    (measured +2.6 %): no spurious jump on the water's side.  (Extrapolated from the snow's side it
+    reads 19 % more: the snow's own hydrostatic slope is 13 % steep here, 9 % in a snow column.)"""
+    pw, weight = [], []
+    for sim in _settled_water([
+            {"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.12], "liquid_fraction": 1.0, "temperature": 0.0},
+            {"shape": "box", "min": [0, 0, 0.12], "max": [0.12, 0.12, 0.24], "temperature": 0.0}]):
+        st = sim.state
+        z, water, snow = st.x[:, 2], st.phase == WATER, st.phase == SNOW
+        inner = np.all((st.x[:, :2] > 0.03) & (st.x[:, :2] < 0.09), axis=1)
+        zi = 0.5 * (np.percentile(z[water], 99) + np.percentile(z[snow], 1))
+        below = inner & water & (z > zi - 0.015)
+        pw.append(st.p[below].mean() - 1000.0 * 9.81 * (zi - z[below].mean()))
+        weight.append(st.m[snow].astype(np.float64).sum() * 9.81 / 0.12**2)
+    assert np.mean(pw) == pytest.approx(np.mean(weight), rel=0.05)

@@ -56,7 +56,7 @@ def build(scene: Scene) -> tuple[Model, dict, object]:
     c = scene.config
     sph = SPHParams.from_config(c)
     initial, bodies = initial_particles(c, sph.spacing, sph.mass, c["simulation"]["seed"])
-    melting = MeltingParams.from_config(c, initial) if c["melting"]["enabled"] else None
+    melting = MeltingParams.from_config(c, initial, sph) if c["melting"]["enabled"] else None
     if melting is not None:
         initial.update(initial_fields(c, initial, sph.spacing))
     model = Model(

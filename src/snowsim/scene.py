@@ -510,10 +510,11 @@ def _check_melting(cfg: dict, file) -> None:
     if cfg["snow"]["viscosity"]["model"] == "paper":
         raise SceneError(file, "snow.viscosity.model", "'paper' with melting.enabled is not yet available: the wet "
                          "law scales 'papanastasiou' or 'biviscous'")
-    if cfg["snow"]["pressure_force"] == "conservative":
-        raise SceneError(file, "snow.pressure_force", "'conservative' with melting.enabled is not yet available: "
-                         "its poly6 gradient pairs up the 2.5x denser meltwater particles (h = 2.7 of their "
-                         "spacings); set 'symmetric' (Müller's spiky gradient, docs/physics.md#meltwater)")
+    if cfg["snow"]["pressure_force"] != "conservative":
+        raise SceneError(file, "snow.pressure_force", f"{cfg['snow']['pressure_force']!r} with melting.enabled is "
+                         "not yet available: snow and meltwater take the energy-conserving force on the Wendland "
+                         "kernel ('conservative'); Müller's forms are not consistent in meltwater "
+                         "(docs/physics.md#meltwater)")
     t_m = melt["melting_point"]
     for i, r in enumerate(cfg["regions"]):
         w, t = r["liquid_fraction"], r["temperature"]
@@ -668,19 +669,20 @@ def region_spacing(cfg: dict, region: dict) -> float:
     w = region.get("liquid_fraction", 0.0)
     if not w:
         return s
-    from .physics.sph_kernels_mueller2003 import lattice_mass
+    from .physics.sph_kernels_wendland1995 import lattice_sum
 
     snow = cfg["snow"]
     rho_s, rho_w, h = snow["density"], cfg["melting"]["water_density"], s * snow["smoothing_ratio"]
     rho0 = 1.0 / ((1.0 - w) / rho_s + w / rho_w)
-    # the spacing whose lattice sum of the rest volumes is 1, as the snow lattice's is by the mass's
-    # calibration: lattice_mass(rho0, spacing) = m.  (rho_s / rho0)^(1/3) s alone left water 1.4 %
-    # under-dense (the kernel sum's discreteness at 2.7 spacings per h), and it fell until compressed
-    m = lattice_mass(rho_s, s, h)
+    # the spacing whose lattice sum of the rest volumes is 1, as the snow lattice's is by the
+    # normalisation of the volume-fraction density (Wendland kernel): sum(spacing) = (rho0 / rho_s)
+    # sum(s).  (rho_s / rho0)^(1/3) s alone left water 1.3 % under-dense (the kernel sum's
+    # discreteness at 2.7 spacings per h), and it fell until compressed
+    target = rho0 / rho_s * lattice_sum(s, h)
     lo, hi = 0.8 * s * (rho_s / rho0) ** (1.0 / 3.0), 1.2 * s * (rho_s / rho0) ** (1.0 / 3.0)
-    for _ in range(60):  # lattice_mass(rho0, spacing) grows with the spacing
+    for _ in range(60):  # the sum falls as the spacing grows
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if lattice_mass(rho0, mid, h) < m else (lo, mid)
+        lo, hi = (mid, hi) if lattice_sum(mid, h) > target else (lo, mid)
     return 0.5 * (lo + hi)
 
 

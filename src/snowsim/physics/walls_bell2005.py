@@ -97,36 +97,62 @@ def project_into_box(x, v, lo, hi, walled, flags):
         flags[i] = hit
 
 
+POLY6 = 0
+"""``kernel`` of the ghost-density functions: poly6 (Müller 2003), whose plane integral is (h^2 - z^2)^4."""
+
+WENDLAND = 1
+"""``kernel`` of the ghost-density functions: Wendland C2 (``sph_kernels_wendland1995``; melting), whose
+plane integral is T^5 - 3/2 T^6 + 4/7 T^7, T = 1 - z/h."""
+
+
 @njit(inline="always", cache=True)
-def _ghost_planes(d, h, spacing):
-    """sum_k (h^2 - z_k^2)^4 over ghost lattice planes z_k = d + s/2 + k s < h."""
+def _plane(z, h, kernel):
+    """The kernel integrated over a plane at distance z < h, up to its constant."""
+    if kernel == POLY6:
+        q = h * h - z * z
+        return q * q * q * q
+    t = 1.0 - z / h
+    t5 = t * t * t * t * t
+    return t5 * (1.0 - 1.5 * t + (4.0 / 7.0) * t * t)
+
+
+@njit(inline="always", cache=True)
+def _plane_slope(z, h, kernel):
+    """d/dz of ``_plane``."""
+    if kernel == POLY6:
+        q = h * h - z * z
+        return -8.0 * z * q * q * q
+    t = 1.0 - z / h
+    t4 = t * t * t * t
+    return -(5.0 - 9.0 * t + 4.0 * t * t) * t4 / h
+
+
+@njit(inline="always", cache=True)
+def _ghost_planes(d, h, spacing, kernel=POLY6):
+    """sum_k plane(z_k) over ghost lattice planes z_k = d + s/2 + k s < h."""
     acc = 0.0
     z = max(d, 0.0) + 0.5 * spacing
-    h2 = h * h
     while z < h:
-        q = h2 - z * z
-        acc += q * q * q * q
+        acc += _plane(z, h, kernel)
         z += spacing
     return acc
 
 
 @njit(inline="always", cache=True)
-def _ghost_planes_slope(d, h, spacing):
-    """d/dd of ``_ghost_planes``: sum_k -8 z_k (h^2 - z_k^2)^3 (0 for d < 0, where it is constant)."""
+def _ghost_planes_slope(d, h, spacing, kernel=POLY6):
+    """d/dd of ``_ghost_planes`` (0 for d < 0, where it is constant)."""
     if d < 0.0:
         return 0.0
     acc = 0.0
     z = d + 0.5 * spacing
-    h2 = h * h
     while z < h:
-        q = h2 - z * z
-        acc -= 8.0 * z * q * q * q
+        acc += _plane_slope(z, h, kernel)
         z += spacing
     return acc
 
 
 @njit(parallel=True, cache=True)
-def wall_density_gradient(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, grad):
+def wall_density_gradient(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, grad, kernel=POLY6):
     """grad[i] = grad_i rho_ghost(x_i) [kg/m^4] (overwrites grad): the slope of ``wall_density``, whose
     pressure push makes the ghost density part of a conserved energy (``pressure_conservative``).
 
@@ -146,8 +172,8 @@ def wall_density_gradient(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, 
             a = face // 2
             sign, d = wall_face(face, x[i, a], lo[a], hi[a])
             if d < h:
-                f = plane_coef * _ghost_planes(d, h, spacing) / rho0
-                g = sign * plane_coef * _ghost_planes_slope(d, h, spacing) / rho0  # d d_k / d x_a = sign
+                f = plane_coef * _ghost_planes(d, h, spacing, kernel) / rho0
+                g = sign * plane_coef * _ghost_planes_slope(d, h, spacing, kernel) / rho0  # d d_k / d x_a = sign
                 if face == 0:
                     f0, g0 = f, g
                 elif face == 1:
@@ -173,11 +199,12 @@ def wall_density_gradient(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, 
 
 
 @njit(cache=True)
-def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho):
+def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho, kernel=POLY6):
     """rho[i] += density of the (virtual) snow lattice continued beyond the walled faces.
 
     A ghost plane at distance z contributes ``plane_coef (h^2 - z^2)^4``, the
-    poly6 kernel integrated over a plane of particles (areal density 1/s^2);
+    poly6 kernel integrated over a plane of particles (areal density 1/s^2;
+    ``kernel = WENDLAND``: the Wendland C2 kernel's plane integral);
     ``plane_coef`` is calibrated so that a particle of a lattice resting on a
     wall gets exactly rho_0 (``wall_plane_coef``).  Near an edge or a
     corner the ghost regions of two or three walls overlap; with f_k the
@@ -199,7 +226,7 @@ def wall_density(x, lo, hi, walled, h, spacing, plane_coef, edge_coef, rho0, rho
             a = face // 2
             d = x[i, a] - lo[a] if face % 2 == 0 else hi[a] - x[i, a]
             if d < h:
-                f = plane_coef * _ghost_planes(d, h, spacing) / rho0
+                f = plane_coef * _ghost_planes(d, h, spacing, kernel) / rho0
                 s2 += s1 * f
                 s1 += f
         if s1 > 0.0:
@@ -227,3 +254,21 @@ def wall_plane_coef(rho0: float, spacing: float, h: float, mass: float) -> float
     z = 0.5 * spacing + 0.5 * spacing + spacing * np.arange(k + 2)
     planes = np.where(z < h, (h * h - z * z) ** 4, 0.0).sum()
     return (rho0 - half) / planes
+
+
+def wall_coefs_wendland(rho0: float, spacing: float, h: float) -> tuple[float, float]:
+    """(plane_coef, edge_coef) of ``wall_density`` with ``kernel = WENDLAND``, for a density summed with
+    masses normalised so that the bulk lattice has rho0 (``density_multiphase``): the first layer on a
+    wall and a particle in an edge get rho0 exactly (the calibration of ``wall_plane_coef`` and
+    ``wall_edge_coef`` with the Wendland lattice sums)."""
+    from .sph_kernels_wendland1995 import lattice_sum
+
+    bulk = lattice_sum(spacing, h, 0)
+    k = int(math.ceil(h / spacing))
+    z = spacing + spacing * np.arange(k + 2)
+    t = np.clip(1.0 - z / h, 0.0, None)
+    planes = (t**5 * (1.0 - 1.5 * t + (4.0 / 7.0) * t * t)).sum()
+    plane_coef = rho0 * (1.0 - lattice_sum(spacing, h, 1) / bulk) / planes
+    f = plane_coef * planes / rho0
+    edge = lattice_sum(spacing, h, 2) / bulk
+    return plane_coef, (edge + 2 * f - 1.0) / (f * f)

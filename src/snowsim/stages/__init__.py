@@ -23,7 +23,12 @@ from .contacts import (
 from .heat import HeatRate, TemperatureUpdate
 from .integrator import CommitVelocity, Drift, Kick, Kinematics, SimulationError, TimeStep
 from .melting import EnthalpyRate, PhaseChange, WetSintering, WetYieldLaw
-from .multiphase import DensityMultiphase, EquationOfStateMultiphase, ImplicitPressureSolveMultiphase
+from .multiphase import (
+    DensityMultiphase,
+    EquationOfStateMultiphase,
+    ImplicitPressureSolveMultiphase,
+    PressureGravityMultiphase,
+)
 from .pressure import (
     Density,
     EquationOfState,
@@ -57,8 +62,10 @@ PRESSURE_FORCES = {"symmetric": PressureGravity, "mueller2003": PressureGravity,
 
 
 def _explicit_pressure(model, plan: Plan):
-    eos = EquationOfState if model.melting is None else EquationOfStateMultiphase  # snow and meltwater
-    plan.forces += [eos(model.sph, model.pressure)]
+    if model.melting is not None:  # snow and meltwater: the volume-fraction form (stages.multiphase)
+        plan.forces += [EquationOfStateMultiphase(model.sph, model.pressure)]
+        return [PressureGravityMultiphase(model.sph, model.pressure, model.time, model.melting)]
+    plan.forces += [EquationOfState(model.sph, model.pressure)]
     return [PRESSURE_FORCES[model.pressure.form](model.sph, model.pressure, model.time)]
 
 
@@ -68,9 +75,9 @@ IMPLICIT_PRESSURE_FORCES = {"symmetric": ImplicitPressureSolve, "mueller2003": I
 
 
 def _implicit_pressure(model, plan: Plan):
-    solve = (IMPLICIT_PRESSURE_FORCES[model.pressure.form] if model.melting is None
-             else ImplicitPressureSolveMultiphase)  # snow and meltwater (stages.multiphase)
-    plan.solves.append(("pressure", solve(model.sph, model.pressure)))
+    solve = (IMPLICIT_PRESSURE_FORCES[model.pressure.form](model.sph, model.pressure) if model.melting is None
+             else ImplicitPressureSolveMultiphase(model.sph, model.pressure, model.melting))  # stages.multiphase
+    plan.solves.append(("pressure", solve))
     return [Gravity(model.sph, model.pressure, model.time)]
 
 
@@ -144,8 +151,9 @@ def build(model) -> list[Stage]:
     pressure = PRESSURE_SOLVERS[model.pressure_solver](model, plan)
     contacts = CONTACT_SOLVERS[model.contact_solver](model, plan, bodies)
     viscosity = VISCOSITY_INTEGRATIONS[model.viscosity.implicit](model, plan, bodies) if visc_on else []
-    density = Density if model.melting is None else DensityMultiphase
-    forces = [CellSort(sph), density(sph, model.pressure), *plan.forces, PairGradients(sph, visc_on and bodies),
+    density = Density(sph, model.pressure) if model.melting is None else DensityMultiphase(sph, model.pressure,
+                                                                                           model.melting)
+    forces = [CellSort(sph), density, *plan.forces, PairGradients(sph, visc_on and bodies),
               *pressure]
     if model.sintering_enabled:
         forces.append(Sintering(sph, model.sintering) if model.melting is None

@@ -20,7 +20,9 @@ import numpy as np
 from ..physics import OBJECT, WATER
 from ..physics import density_multiphase as mdp
 from ..physics import phase_change_enthalpy as pce
+from ..physics import sph_kernels_wendland1995 as wk
 from ..physics.heat_conduction_convection import air_temperature
+from ..physics.walls_bell2005 import wall_coefs_wendland
 from ..state import FieldSpec
 from .base import Stage, StepData
 from .heat import HeatParams, HeatRate
@@ -40,8 +42,11 @@ class MeltingParams:
     bonding g(w); mu_water: meltwater viscosity [Pa s]; hardening, bonding: the factors
     (1 + H r), (1 + B r) of refrozen snow; rho_snow, rho_water: the rest densities of dry snow
     and of meltwater [kg/m^3] (``physics.density_multiphase``); radius: the contact radius s/2 of
-    dry snow [m]; alpha_max: the largest thermal diffusivity of any
-    pair, lam_max / min(rho c) [m^2/s] (the time-step limit).
+    dry snow [m]; kernel_coef: the Wendland factor of the volume-fraction density [1/m^3],
+    normalised so that a snow lattice sums to rho_snow; wall_plane, wall_edge: the walls' ghost
+    density for it (``walls_bell2005.wall_coefs_wendland``); exposure_flat, exposure_lone: the
+    kernel-fill deficits of a flat surface and of a lone particle with it; alpha_max: the largest
+    thermal diffusivity of any pair, lam_max / min(rho c) [m^2/s] (the time-step limit).
     """
 
     latent: float
@@ -59,18 +64,28 @@ class MeltingParams:
     rho_snow: float
     rho_water: float
     radius: float
+    kernel_coef: float
+    wall_plane: float
+    wall_edge: float
+    exposure_flat: float
+    exposure_lone: float
     alpha_max: float
 
     @classmethod
-    def from_config(cls, c: dict, initial: dict) -> MeltingParams:
+    def from_config(cls, c: dict, initial: dict, sph: SPHParams) -> MeltingParams:
         m = c["melting"]
         lam, vol_c = thermal_properties(c, initial)
+        bulk = wk.lattice_sum(sph.spacing, sph.h)
+        plane, edge = wall_coefs_wendland(sph.rho0, sph.spacing, sph.h)
         return cls(latent=m["latent_heat"], c_ice=m["ice_heat_capacity"], c_water=m["water_heat_capacity"],
                    t_m0=m["melting_point"], slope=m["pressure_coefficient"] * m["contact_stress_factor"],
                    w_soft=m["softening_fraction"], w_peak=m["capillary_fraction"], peak=m["capillary_peak"],
                    w_slush=m["slush_fraction"], mu_water=m["water_viscosity"], hardening=m["refreeze_hardening"],
                    bonding=m["refreeze_bonding"], rho_snow=c["snow"]["density"], rho_water=m["water_density"],
                    radius=0.5 * c["snow"]["spacing"],
+                   kernel_coef=wk.wendland_coef(sph.h) * sph.rho0 / (sph.mass * bulk), wall_plane=plane,
+                   wall_edge=edge, exposure_flat=1.0 - wk.lattice_sum(sph.spacing, sph.h, 1) / bulk,
+                   exposure_lone=1.0 - wk.wendland_coef(sph.h) / bulk,
                    alpha_max=float(lam.max(initial=0.0) / vol_c.min()) if len(lam) else 0.0)
 
 
@@ -137,10 +152,10 @@ class EnthalpyRate(HeatRate):
     def apply(self, state, step: StepData):
         p = self.p
         t_air = air_temperature(p.air_temperature_curve, p.air_temperature, state.time)
+        mp = self.melt  # the exposure reads the volume-fraction density: its kernel's calibration
         pce.enthalpy_rate(state.x, state.m, state.rho, state.rho_hat, state.T, state.lam, state.m_th, state.c_p,
-                          step.nbr_start,
-                          step.nbr, p.radius, p.lap_coef, self.sph.rho0, p.exposure_flat, p.exposure_lone,
-                          p.convection_rate, t_air, state.exposure, state.dhdt)
+                          step.nbr_start, step.nbr, p.radius, p.lap_coef, self.sph.rho0, mp.exposure_flat,
+                          mp.exposure_lone, p.convection_rate, t_air, state.exposure, state.dhdt)
 
     def limits(self, state, step):
         rate = self.melt.alpha_max / (self.p.radius**2) * 20.0 + self.p.convection_rate
