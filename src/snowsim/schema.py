@@ -257,7 +257,7 @@ MELTING = Section(
     "Melting, wet snow and refreezing (enthalpy method with pressure melting); off by default. Needs heat.enabled. See docs/physics.md#melting.",
     {
         # switch the enthalpy model on: temperature and liquid fraction from one conserved enthalpy
-        "enabled": Field("bool", False, "Carry a specific enthalpy per particle: heat at the melting point melts snow, cooling refreezes it (replaces the temperature update of eq. 9-10)."),
+        "enabled": Field("bool", False, "Carry a specific enthalpy per particle: heat at the melting point melts snow, cooling refreezes it (replaces the temperature update of eq. 9-10). Snow and meltwater then take the volume-fraction density and the energy-conserving pressure on the Wendland C2 kernel (needs snow.pressure_force = 'conservative', docs/physics.md#meltwater)."),
         # latent heat of fusion of ice [J/kg]
         "latent_heat": _pos("Latent heat of fusion L.", 3.34e5, "J/kg", hi=1e8),
         # heat capacity of ice; also the one with which snow.conductivity (a diffusivity) becomes a conductivity rho_0 c_i k
