@@ -18,7 +18,8 @@ boundary's volumes the same way)::
 
 phi = 1 for any phase packed at its own rest spacing and across a snow-water
 interface.  Its contact radius (walls and bodies, ``coupling_bell2005``) shrinks
-with its volume, r_i = (s/2) (rho_s / rho0_i)^(1/3).  The pressure is one equation of state in phi for every phase,
+with its volume, r_i = (s/2) (rho_s / rho0_i)^(1/3).  The pressure is one equation of
+state in phi for every phase,
 ``p = k rho_s (phi - 1) = k (rho_hat - rho_s)`` (the bulk modulus K = k rho_s), and
 the pressure force is the negative gradient of E = sum_i m_hat_i u(rho_hat_i),
 du/drho_hat = p / rho_hat^2 -- the energy-conserving force of
@@ -32,7 +33,10 @@ so a water column at rest has dp/dz = -rho_w g (the bracket is -grad p / rho_hat
 m_hat / m = rho_s / rho0).  The backward-Euler solve of ``pressure_conservative`` solves
 the same system when it is given m_hat, rho_hat and the mobility (m_hat_i / m_i) M_i.
 Dry snow has rho0 = rho_s, m_hat = m, rho_hat = rho: the scheme is then the
-conservative one exactly.  Object particles count with rho_s (as before).
+conservative one, on the kernel W of this density.  That kernel is Wendland's C2
+(``sph_kernels_wendland1995``, ``stages.multiphase``), not poly6: at one smoothing length
+set by the snow, water has h = 2.7 of its own spacings, where poly6 pairs particles up.
+Object particles count with rho_s (as before).
 """
 
 from numba import njit
