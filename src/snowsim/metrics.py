@@ -145,6 +145,13 @@ def bonded_components(x, v, body, n_bodies, d, u_tol, lo, hi, walled, s):
     return root, body_root, _find(parent, ground)
 
 
+def melted_and_refrozen(state) -> tuple[float, float]:
+    """(sum m w, sum m r) over the snow and meltwater particles [kg] (a state with melting.enabled)."""
+    mat = np.asarray(state.phase) != OBJECT
+    m = np.asarray(state.m, dtype=np.float64)[mat]
+    return float((m * state.w[mat]).sum()), float((m * state.refrozen[mat]).sum())
+
+
 @dataclass(frozen=True)
 class MetricsParams:
     """What the metrics measure with (static).
@@ -243,9 +250,7 @@ class AdhesionMetrics:
         row["T_snow_mean"] = float(T.mean()) if T.size else math.nan
         row["T_snow_max"] = float(T.max()) if T.size else math.nan
         if self.melting:
-            w, r = np.asarray(state.w, dtype=np.float64), np.asarray(state.refrozen, dtype=np.float64)
-            row["melted_mass"] = float((m[snow] * w[snow]).sum())
-            row["refrozen_mass"] = float((m[snow] * r[snow]).sum())
+            row["melted_mass"], row["refrozen_mass"] = melted_and_refrozen(state)
             row["water_count"] = int((np.asarray(state.phase) == WATER).sum())
         self.rows.append(row)
         return row

@@ -265,8 +265,8 @@ def summary(sim, wall_time: float, status: str = "completed", reason: str = "", 
         "bodies": body_summary(st),
     }
     if "h" in st.specs:
+        from .metrics import melted_and_refrozen
         from .physics.phase_change_enthalpy import heat_content
-        from .stages.melting import melted_and_refrozen
 
         melted, refrozen = melted_and_refrozen(st)
         out["melting"] = {"melted_mass_kg": melted, "refrozen_mass_kg": refrozen,

@@ -669,11 +669,12 @@ def region_spacing(cfg: dict, region: dict) -> float:
     w = region.get("liquid_fraction", 0.0)
     if not w:
         return s
+    from .physics.density_multiphase import mixture_density
     from .physics.sph_kernels_wendland1995 import lattice_sum
 
     snow = cfg["snow"]
     rho_s, rho_w, h = snow["density"], cfg["melting"]["water_density"], s * snow["smoothing_ratio"]
-    rho0 = 1.0 / ((1.0 - w) / rho_s + w / rho_w)
+    rho0 = mixture_density(w, rho_s, rho_w)
     # the spacing whose lattice sum of the rest volumes is 1, as the snow lattice's is by the
     # normalisation of the volume-fraction density (Wendland kernel): sum(spacing) = (rho0 / rho_s)
     # sum(s).  (rho_s / rho0)^(1/3) s alone left water 1.3 % under-dense (the kernel sum's

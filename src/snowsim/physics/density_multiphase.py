@@ -44,13 +44,19 @@ from numba import njit
 from . import OBJECT
 
 
+@njit(inline="always", cache=True)
+def mixture_density(w, rho_s, rho_w):
+    """1 / ((1 - w) / rho_s + w / rho_w) [kg/m^3]: the rest density at liquid fraction w."""
+    return 1.0 / ((1.0 - w) / rho_s + w / rho_w)
+
+
 @njit(cache=True)
 def rest_density(w, phase, rho_s, rho_w, m, r_dry, rho0, m_hat, radius):
     """rho0[i] = 1 / ((1 - w_i) / rho_s + w_i / rho_w) (rho_s on objects), m_hat[i] = m_i rho_s / rho0_i,
     radius[i] = r_dry (rho_s / rho0_i)^(1/3): the contact radius of a particle packed at its rest
     density (r_dry = s/2 for dry snow and objects)."""
     for i in range(w.shape[0]):
-        r = rho_s if phase[i] == OBJECT else 1.0 / ((1.0 - w[i]) / rho_s + w[i] / rho_w)
+        r = rho_s if phase[i] == OBJECT else mixture_density(w[i], rho_s, rho_w)
         rho0[i] = r
         m_hat[i] = m[i] * (rho_s / r)
         radius[i] = r_dry if r == rho_s else r_dry * (rho_s / r) ** (1.0 / 3.0)

@@ -40,6 +40,7 @@ from numba import njit, prange
 
 from . import FASTMATH, OBJECT, SNOW, WATER
 from .heat_conduction_convection import conduction_sum, exposure_fraction
+from .sintering_takahashi import activity
 from .viscosity_herschel_bulkley import GAMMA_FLOOR, shear_rate
 
 WATER_FRACTION = 1.0 - 1e-6
@@ -179,6 +180,5 @@ def wet_sintering_activity(T, w, refrozen, t_cold, t_warm, w_peak, peak, w_slush
     """theta[i] = clamp((T - T_cold) / (T_warm - T_cold), 0, 1) g(w_i) (1 + B r_i)."""
     inv = 1.0 / (t_warm - t_cold)
     for i in range(T.shape[0]):
-        th = min(max((T[i] - t_cold) * inv, 0.0), 1.0)
-        theta[i] = th * wet_bonding(w[i], w_peak, peak, w_slush) * (1.0 + bond * refrozen[i])
+        theta[i] = activity(T[i], t_cold, inv) * wet_bonding(w[i], w_peak, peak, w_slush) * (1.0 + bond * refrozen[i])
 

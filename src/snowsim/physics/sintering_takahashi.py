@@ -34,12 +34,18 @@ from numba import njit, prange
 from . import FASTMATH
 
 
+@njit(inline="always", cache=True)
+def activity(T, t_cold, inv_span):
+    """theta(T) = clamp((T - T_cold) / (T_warm - T_cold), 0, 1); inv_span = 1 / (T_warm - T_cold)."""
+    return min(max((T - t_cold) * inv_span, 0.0), 1.0)
+
+
 @njit(cache=True)
 def sintering_activity(T, t_cold, t_warm, theta):
     """theta[i] = clamp((T_i - T_cold) / (T_warm - T_cold), 0, 1)."""
     inv = 1.0 / (t_warm - t_cold)
     for i in range(T.shape[0]):
-        theta[i] = min(max((T[i] - t_cold) * inv, 0.0), 1.0)
+        theta[i] = activity(T[i], t_cold, inv)
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)

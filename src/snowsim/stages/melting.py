@@ -21,6 +21,7 @@ from ..physics import OBJECT, WATER
 from ..physics import density_multiphase as mdp
 from ..physics import phase_change_enthalpy as pce
 from ..physics import sph_kernels_wendland1995 as wk
+from ..physics import viscosity_herschel_bulkley as hb
 from ..physics.heat_conduction_convection import air_temperature
 from ..physics.walls_bell2005 import wall_coefs_wendland
 from ..state import FieldSpec
@@ -118,7 +119,8 @@ def initial_fields(c: dict, initial: dict, spacing: float) -> dict:
     rho0, m_hat, radius = np.zeros(n), np.zeros(n), np.zeros(n)
     mdp.rest_density(w, initial["phase"], c["snow"]["density"], m["water_density"], np.asarray(initial["m"], float),
                      0.5 * spacing, rho0, m_hat, radius)
-    phase = np.where(initial["phase"] == OBJECT, OBJECT, np.where(w >= 1.0, WATER, initial["phase"])).astype(np.int8)
+    phase = np.where(initial["phase"] == OBJECT, OBJECT,
+                     np.where(w >= pce.WATER_FRACTION, WATER, initial["phase"])).astype(np.int8)
     return {"lam": lam, "m_th": m_th, "c_p": c_p, "w": w, "refrozen": np.asarray(initial["refrozen"], float), "h": h,
             "t_melt": np.full(n, m["melting_point"]), "rho0": rho0, "m_hat": m_hat, "phase": phase,
             "radius": radius}
@@ -189,7 +191,7 @@ class WetYieldLaw(YieldLaw):
         super().__init__(params, has_bodies, h)
         self.melt = melting
         self._sigma = None
-        self._m_reg = params.regularisation if params.law.__name__ == "eta_papanastasiou" else math.inf
+        self._m_reg = params.regularisation if params.law is hb.eta_papanastasiou else math.inf
 
     def bind(self, state, step: StepData):
         super().bind(state, step)
@@ -217,9 +219,3 @@ class WetSintering(Sintering):
         pce.wet_sintering_activity(state.T, state.w, state.refrozen, p.cold_limit, p.warm_limit, mp.w_peak, mp.peak,
                                    mp.w_slush, mp.bonding, state.theta)
 
-
-def melted_and_refrozen(state) -> tuple[float, float]:
-    """(sum m w, sum m r) over the material particles [kg]."""
-    mat = np.asarray(state.phase) != OBJECT
-    m = np.asarray(state.m, dtype=np.float64)[mat]
-    return float((m * state.w[mat]).sum()), float((m * state.refrozen[mat]).sum())

@@ -131,11 +131,9 @@ class ConservativeGradients:
         self.mgrad = np.zeros((40 * n, 3), dtype=real)
         self.ghost_grad = np.zeros((n, 3), dtype=real)
 
-    def compute(self, state, step: StepData, sph: SPHParams, pr: PressureParams, m=None) -> ConservativeGradients:
-        """m: the masses of the density sum [kg] (default state.m; ``stages.multiphase``: m_hat)."""
+    def compute(self, state, step: StepData, sph: SPHParams, pr: PressureParams) -> ConservativeGradients:
         self.mgrad = pair_buffer(self.mgrad, step.nbr.shape[0])
-        pc.pair_mass_gradients(state.x, state.m if m is None else m, step.nbr_start, step.nbr, sph.h * sph.h,
-                               sph.poly6_coef, self.mgrad)
+        pc.pair_mass_gradients(state.x, state.m, step.nbr_start, step.nbr, sph.h * sph.h, sph.poly6_coef, self.mgrad)
         wall_density_gradient(state.x, sph.lo, sph.hi, sph.walled, sph.h, sph.spacing, pr.wall_plane_coef,
                               pr.wall_edge_coef, sph.rho0, self.ghost_grad)
         return self
