@@ -128,3 +128,32 @@ def test_scripted_phases(make_scene):
     sim.advance(0.1)
     assert b.V[0, 2] == pytest.approx(0.5) and b.V[1, 0] == 0.0
     np.testing.assert_allclose(b.omegas()[1], [0, 0, 1.0], atol=1e-9)
+
+
+def test_a_release_phase_makes_a_scripted_body_fall_freely(make_scene):
+    """Held still by its script, then released at t_r = 0.1 s: it falls freely from rest,
+    V_z(t) = -g (t - t_r) (here at t = 0.2 s, far from the snow), until a later phase takes it
+    again; the ramp of that phase starts from the velocity it fell with."""
+    from snowsim.scene import SceneError
+
+    sc = make_scene({"domain": {"max": [0.2, 0.2, 0.6]}, "regions": FAR_SNOW, "bodies": [
+        body(position=[0.12, 0.12, 0.45], motion="scripted", script=[
+            {"start": 0.0}, {"start": 0.1, "release": True},
+            {"start": 0.25, "velocity": [0.0, 0.0, 0.0], "ramp": 0.1}])]})
+    sim = snowsim.Simulation(sc)
+    b = sim.state.bodies
+    g = -sc.config["simulation"]["gravity"][2]
+    sim.advance(0.09)
+    assert np.abs(b.V[0]).max() == 0.0
+    z_r = b.X[0, 2]  # where it is released
+    sim.advance(0.11)
+    assert b.V[0, 2] == pytest.approx(-g * 0.1, rel=0.02)
+    assert z_r - b.X[0, 2] == pytest.approx(0.5 * g * 0.1**2, rel=0.05)
+    sim.advance(0.05)
+    v_in = b.V[0, 2]
+    sim.advance(0.05)  # halfway along the ramp from v_in to 0
+    assert b.V[0, 2] == pytest.approx(0.5 * v_in, rel=0.05)
+    with pytest.raises(SceneError) as e:
+        make_scene({"regions": FAR_SNOW, "bodies": [
+            body(motion="scripted", script=[{"start": 0.0}, {"start": 0.1, "release": True, "ramp": 0.1}])]})
+    assert e.value.field == "bodies[0].script[1].ramp" and "release" in e.value.message

@@ -14,7 +14,8 @@ Dynamic bodies (symplectic Euler with the snow's dt)::
 F, tau: sums of the forces (snow pressure, viscosity, Bell-2005 contact, walls)
 on the body's particles and their torques about X.  Scripted bodies (and a
 dynamic body once its first script phase has started) move with the velocity
-and angular velocity of the phase in force.
+and angular velocity of the phase in force; during a phase with ``release``
+the body is dynamic again, from the velocities it had.
 """
 
 from __future__ import annotations
@@ -131,7 +132,7 @@ class RigidBodies:
     """State and parameters of all bodies (arrays over bodies, float64).
 
     X, V, L: (nb, 3); q: (nb, 4); M: (nb,) [kg]; I_body: (nb, 3, 3) [kg m^2];
-    scripts: per body a list of (start [s], velocity (3,), angular velocity (3,), ramp [s]);
+    scripts: per body a list of (start [s], velocity (3,), angular velocity (3,), ramp [s], release);
     starts_scripted: per body, True when scripted from t = 0.
     """
 
@@ -166,17 +167,21 @@ class RigidBodies:
         return np.array([R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b] for b in range(self.n)]).reshape(-1, 3)
 
     def phase(self, b: int, t: float):
-        """Index of the script phase in force for body b at time t, or None (dynamic)."""
+        """Index of the script phase in force for body b at time t, or None (dynamic: before the
+        first phase of a dynamic body, or in a release phase)."""
         active = None
         for k, ph in enumerate(self.scripts[b]):
             if ph[0] <= t + 1e-12:
                 active = k
+        if active is not None and self.scripts[b][active][4]:
+            self._entered[b] = None  # a later phase's ramp starts from the velocities it is entered with
+            return None
         return active
 
     def _scripted_velocity(self, b: int, k: int, t: float, w_now):
         """(V, omega) of phase k at time t, blended over its ramp from the velocities the body
         had when the phase began."""
-        start, v, w, ramp = self.scripts[b][k]
+        start, v, w, ramp, _ = self.scripts[b][k]
         if self._entered[b] != k:
             self._entered[b] = k
             self._entry[b] = (self.V[b].copy(), np.asarray(w_now, dtype=np.float64).copy())

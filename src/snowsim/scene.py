@@ -489,6 +489,12 @@ def _cross_checks(cfg: dict, file: str):
             if not starts[k] > starts[k - 1]:
                 raise SceneError(file, f"{name}.script[{k}].start",
                                  f"must be later than the phase before ({starts[k - 1]!r}), got {starts[k]!r}")
+        for k, ph in enumerate(b["script"]):
+            moving = [key for key in ("velocity", "angular_velocity") if any(c != 0.0 for c in ph[key])]
+            if ph["release"] and (moving or ph["ramp"] > 0.0):
+                raise SceneError(file, f"{name}.script[{k}].{(moving or ['ramp'])[0]}",
+                                 "a phase with release = true leaves the body to gravity and the snow: "
+                                 "give it no velocity, angular_velocity or ramp")
         if b["motion"] == "scripted" and (not starts or starts[0] > 0):
             raise SceneError(file, f"{name}.script", "a 'scripted' body needs a phase starting at 0 "
                              "(or use motion = 'dynamic' to fall freely until the first phase)")

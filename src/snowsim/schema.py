@@ -331,6 +331,8 @@ SCRIPT_PHASE = Section(
         "angular_velocity": Field("vec3", [0.0, 0.0, 0.0], "Angular velocity (world frame).", "rad/s", lo=-1e4, hi=1e4),
         # time over which the velocities blend linearly from those the body had at `start` [s]; 0 = at once
         "ramp": _nonneg("Time over which the velocities blend linearly from the body's velocities at `start` to these (0: at once).", 0.0, "s", hi=1e6),
+        # from `start` on the body is dynamic again (gravity and the snow move it), from the velocities it had
+        "release": Field("bool", False, "Release the body at `start`: from then on (until a later phase) it is dynamic, moved by gravity and the snow from the velocities it had; `velocity`, `angular_velocity` and `ramp` must be left out."),
     },
 )
 
@@ -360,7 +362,7 @@ BODY = Section(
         # initial angular velocity [rad/s]
         "angular_velocity": Field("vec3", [0.0, 0.0, 0.0], "Initial angular velocity (world frame).", "rad/s", lo=-1e4, hi=1e4),
         # 'dynamic' (gravity + snow reactions) or 'scripted' (script phases from t = 0)
-        "motion": Field("choice", "dynamic", "'dynamic': moved by gravity and the snow; it follows `script` phases once the first starts. 'scripted': follows `script` from t = 0.", choices=("dynamic", "scripted")),
+        "motion": Field("choice", "dynamic", "'dynamic': moved by gravity and the snow; it follows `script` phases once the first starts. 'scripted': follows `script` from t = 0. Either is dynamic during a phase with `release = true`.", choices=("dynamic", "scripted")),
         # density of the body material [kg/m^3]
         "density": Field("float", 1000.0, "Density of the body.", "kg/m^3", lo=1.0, hi=1e5),
         # initial temperature [°C]

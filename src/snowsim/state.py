@@ -202,8 +202,8 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
         W0.append(w)
         masses.append(M)
         inertias.append(inertia)
-        scripts.append([(ph["start"], np.asarray(ph["velocity"]), np.asarray(ph["angular_velocity"]), ph["ramp"])
-                        for ph in b["script"]])
+        scripts.append([(ph["start"], np.asarray(ph["velocity"]), np.asarray(ph["angular_velocity"]), ph["ramp"],
+                         ph["release"]) for ph in b["script"]])
         scripted.append(b["motion"] == "scripted")
     bodies = RigidBodies(names, X0, q0, V0, W0, masses, inertias, scripts, scripted)
     body = np.concatenate(bod).astype(np.int32)
