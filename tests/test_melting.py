@@ -366,9 +366,8 @@ def test_a_melting_run_resumes_bit_identically(tmp_path):
 def test_a_refrozen_crust_deforms_less_under_the_same_stamp():
     """The same 225 g box dropped at 1 m/s on fresh snow and on a melt-freeze crust (refrozen
     fraction 0.5, so 1 + 3 x 0.5 = 2.5 times the yield stress and consistency): it sinks less into
-    the crust (measured 2.1 cm against 4.5 cm).  The refreezing that makes such a crust is tested on
-    the kernel (test_refrozen_fraction_follows_freezing_and_melting): at the paper's conductivity a
-    wet layer takes seconds to freeze through, too long for this suite."""
+    the crust (measured 2.1 cm against 4.5 cm).  The whole sequence, a footprint melted, refrozen
+    and stamped again, is test_a_refrozen_footprint_deforms_less_under_the_same_second_stamp."""
     sink = {}
     for r in (0.0, 0.5):
         sc = scene_with({**MELT, "snow": {"temperature": -2.0}, "heat": {"convection": 0.0, "air_temperature": -2.0},
@@ -384,6 +383,66 @@ def test_a_refrozen_crust_deforms_less_under_the_same_stamp():
         sink[r] = z0 - sim.state.bodies.X[0][2]
         assert sim.state.w.max() == 0.0  # nothing melts at -2 °C
     assert sink[0.0] > 0.02 and sink[0.5] < 0.7 * sink[0.0], sink
+
+
+def _restamp(first: str, t_refreeze: float = 1.3, settle: float = 0.5):
+    """Sink [m] in ``settle`` s of the same stamp (5 x 5 x 3 cm, 5,500 kg/m^3: 1.6 kPa on its
+    base) set down at rest on 10 cm of 0 °C snow.  ``first``: 'warm' the surface is a footprint
+    an iron at +30 °C pressed 1.5 cm deep and held for 0.45 s (it melts a wet layer), 'cold' the
+    same footprint pressed with the iron at 0 °C (no melt), 'fresh' no first stamp.  From 0.45 s
+    the air is at -30 °C (strong convection, snow conductivity 1e-3 m^2/s), so the wet layer
+    refreezes by ``t_refreeze``.  Then the stamp, parked high above, is put at rest 7 mm above
+    the highest snow under it and released (a ``release`` script phase).  Returns (sink, state)."""
+    t_lift, depth = 0.45, 0.1
+    iron = [{"start": 0.0, "velocity": [0, 0, -0.1]}, {"start": 0.15}, {"start": t_lift, "velocity": [0, 0, 0.4]},
+            {"start": t_lift + 0.3}] if first != "fresh" else [{"start": 0.0}]
+    sc = scene_with({"melting": {"enabled": True},
+                     "simulation": {"pressure_solver": "implicit", "contact_solver": "implicit", "dt_max": 0.005},
+                     "snow": {"temperature": 0.0, "conductivity": 1e-3},
+                     "heat": {"convection": 3e4, "air_temperature_curve": [[t_lift, 0.0], [t_lift + 0.05, -30.0]]},
+                     "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.3]},
+                     "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, depth]}],
+                     "bodies": [{"name": "iron", "shape": "box", "size": [0.05, 0.05, 0.03],
+                                 "position": [0.06, 0.06, depth + 0.0155 if first != "fresh" else 0.2],
+                                 "density": 3000.0, "heat_capacity": 1000.0,
+                                 "temperature": 30.0 if first == "warm" else 0.0, "sintering": 0.0,
+                                 "motion": "scripted", "script": iron},
+                                {"name": "stamp", "shape": "box", "size": [0.05, 0.05, 0.03],
+                                 "position": [0.06, 0.06, 0.27], "density": 5500.0, "temperature": 0.0,
+                                 "conductivity": 0.0, "sintering": 0.0, "motion": "scripted",
+                                 "script": [{"start": 0.0}, {"start": t_refreeze, "release": True}]}]})
+    sim = snowsim.Simulation(sc)
+    st = sim.state
+    sim.advance(t_refreeze)
+    under = (st.body < 0) & np.all(np.abs(st.x[:, :2] - 0.06) < 0.02, axis=1)
+    stamp = st.body == 1
+    b = st.bodies
+    b.X[1, 2] += st.x[under, 2].max() + 0.007 - st.x[stamp, 2].min()
+    b.V[1], b.L[1] = 0.0, 0.0
+    b.set_particles(st.body, st.r_local, st.x, st.v)
+    z0 = st.x[stamp, 2].min()
+    sim.advance(settle)  # (the particles are re-sorted every step: masks are taken anew)
+    return z0 - st.x[st.body == 1, 2].min(), st
+
+
+def test_a_refrozen_footprint_deforms_less_under_the_same_second_stamp():
+    """The sequence stamp, refreeze, second stamp.  The stamp's 1.6 kPa, about 5 tau_0, is near the
+    bearing capacity of fresh snow (Prandtl-Skempton: about 6 tau_0 under a square footing): it
+    sinks into fresh snow until the snow under it is compacted; a footprint, compacted already,
+    bears it better; a footprint that melted and refroze (refrozen fraction r up to 0.6 in its floor
+    and walls, 1 + 3 r times the yield stress) better still.  Measured after 0.5 s: 17.0 mm fresh,
+    5.2 mm dry footprint, 2.0 mm refrozen footprint (after 0.8 s 18.5, 6.6, 2.7 mm; at 1.9 kPa 42.5,
+    22.8, 12.7 mm: the order holds with the load)."""
+    sink = {}
+    for first in ("warm", "cold", "fresh"):
+        sink[first], st = _restamp(first)
+        snow = st.body < 0
+        if first == "warm":
+            assert st.refrozen[snow].max() > 0.3 and (st.refrozen[snow] > 0.05).sum() >= 25  # the footprint refroze
+            assert st.w[snow].max() < 0.05  # and is (nearly) dry again
+        else:  # only what the load's pressure melting (a few 1e-4 K) melted and refroze
+            assert st.refrozen[snow].max() < 0.01
+    assert sink["warm"] < 0.7 * sink["cold"] and sink["cold"] < 0.7 * sink["fresh"], sink
 
 
 @pytest.mark.parametrize("over, field, words", [
@@ -451,8 +510,9 @@ def test_settled_water_column_is_hydrostatic_at_its_own_density():
 def test_water_under_snow_carries_the_snow_at_the_interface():
     """Snow 0.12 m over water 0.12 m, settled: the water's pressure at the interface (its layer within
     1.5 cm below, brought to the interface by rho_w g) is the snow's weight per area within 5 %
-    (measured +2.6 %): no spurious jump on the water's side.  (Extrapolated from the snow's side it
-    reads 19 % more: the snow's own hydrostatic slope is 13 % steep here, 9 % in a snow column.)"""
+    (measured -0.4 %): no spurious jump on the water's side.  (The snow's layer just above reads 16 %
+    more: the snow stands 12 % steep, its kernel gradient's moment on the snow packing being 0.95,
+    docs/physics.md#meltwater.)"""
     pw, weight = [], []
     for sim in _settled_water([
             {"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.12], "liquid_fraction": 1.0, "temperature": 0.0},
