@@ -385,9 +385,9 @@ def test_a_refrozen_crust_deforms_less_under_the_same_stamp():
     assert sink[0.0] > 0.02 and sink[0.5] < 0.7 * sink[0.0], sink
 
 
-def _restamp(first: str, t_refreeze: float = 1.3, settle: float = 0.5):
-    """Sink [m] in ``settle`` s of the same stamp (5 x 5 x 3 cm, 5,500 kg/m^3: 1.6 kPa on its
-    base) set down at rest on 10 cm of 0 °C snow.  ``first``: 'warm' the surface is a footprint
+def _restamp(first: str, t_refreeze: float = 1.6, settle: float = 0.5, density: float = 6500.0):
+    """Sink [m] in ``settle`` s of the same stamp (5 x 5 x 3 cm, ``density`` 6,500 kg/m^3: 1.9 kPa
+    on its base) set down at rest on 10 cm of 0 °C snow.  ``first``: 'warm' the surface is a footprint
     an iron at +30 °C pressed 1.5 cm deep and held for 0.45 s (it melts a wet layer), 'cold' the
     same footprint pressed with the iron at 0 °C (no melt), 'fresh' no first stamp.  From 0.45 s
     the air is at -30 °C (strong convection, snow conductivity 1e-3 m^2/s), so the wet layer
@@ -408,7 +408,7 @@ def _restamp(first: str, t_refreeze: float = 1.3, settle: float = 0.5):
                                  "temperature": 30.0 if first == "warm" else 0.0, "sintering": 0.0,
                                  "motion": "scripted", "script": iron},
                                 {"name": "stamp", "shape": "box", "size": [0.05, 0.05, 0.03],
-                                 "position": [0.06, 0.06, 0.27], "density": 5500.0, "temperature": 0.0,
+                                 "position": [0.06, 0.06, 0.27], "density": density, "temperature": 0.0,
                                  "conductivity": 0.0, "sintering": 0.0, "motion": "scripted",
                                  "script": [{"start": 0.0}, {"start": t_refreeze, "release": True}]}]})
     sim = snowsim.Simulation(sc)
@@ -426,13 +426,13 @@ def _restamp(first: str, t_refreeze: float = 1.3, settle: float = 0.5):
 
 
 def test_a_refrozen_footprint_deforms_less_under_the_same_second_stamp():
-    """The sequence stamp, refreeze, second stamp.  The stamp's 1.6 kPa, about 5 tau_0, is near the
+    """The sequence stamp, refreeze, second stamp.  The stamp's 1.9 kPa, about 6 tau_0, is near the
     bearing capacity of fresh snow (Prandtl-Skempton: about 6 tau_0 under a square footing): it
     sinks into fresh snow until the snow under it is compacted; a footprint, compacted already,
     bears it better; a footprint that melted and refroze (refrozen fraction r up to 0.6 in its floor
-    and walls, 1 + 3 r times the yield stress) better still.  Measured after 0.5 s: 17.0 mm fresh,
-    5.2 mm dry footprint, 2.0 mm refrozen footprint (after 0.8 s 18.5, 6.6, 2.7 mm; at 1.9 kPa 42.5,
-    22.8, 12.7 mm: the order holds with the load)."""
+    and walls, 1 + 3 r times the yield stress) better still.  Measured after 0.5 s: 13.6 mm fresh,
+    5.2 mm dry footprint, 1.0 mm refrozen footprint (at 2.35 kPa 37.3, 24.9, 17.5 mm: the order
+    holds with the load)."""
     sink = {}
     for first in ("warm", "cold", "fresh"):
         sink[first], st = _restamp(first)

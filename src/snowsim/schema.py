@@ -181,7 +181,7 @@ VISCOSITY = Section(
         # Papanastasiou regularisation exponent m [s]
         "regularisation": _pos("Papanastasiou exponent m in tau_0 (1 - exp(-m |gamma|)) / |gamma|.", 100.0, "s", hi=1e9),
         # which velocity gradient the yield law's shear rate is taken from
-        "shear_rate": Field("choice", "particle", "Velocity gradient the yield law's shear rate gamma is taken from: 'particle' (each particle's own SPH gradient, default) or 'kernel_average' (its Shepard average over the kernel, same phase: particle-scale noise cancels and lowers eta less: a Bingham cube on a frictionless floor slumps about 3x less at 4,096-8,000 particles, docs/physics.md#yield-check). The stress is eta times each particle's own D either way.", choices=("particle", "kernel_average")),
+        "shear_rate": Field("choice", "kernel_average", "Velocity gradient the yield law's shear rate gamma is taken from: 'kernel_average' (default: its Shepard average over the kernel, same phase: particle-scale noise cancels and lowers eta less; a Bingham cube on a frictionless floor slumps about 3x less at 4,096-8,000 particles, and a resting block no longer gives way in a burst, docs/physics.md#yield-check) or 'particle' (each particle's own SPH gradient, the paper's reading). The stress is eta times each particle's own D either way.", choices=("particle", "kernel_average")),
         # cap of the effective viscosity [Pa s]
         "max_viscosity": _pos("Cap of the effective viscosity eta_eff.", 1e4, "Pa s", hi=1e12),
         # how the viscous force is integrated in time
