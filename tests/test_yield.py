@@ -136,3 +136,16 @@ def test_bingham_cube_on_a_frictionless_floor_slumps_as_the_force_balance_says(m
     slump = (h0 - height(sim.state.x)) / 0.2
     assert 0.9 * 0.021 < slump < 1.1 * 0.053, slump
     assert np.percentile(np.linalg.norm(sim.state.v, axis=1), 90) < 0.01  # at rest (1 cm/s)
+
+
+def test_a_block_that_should_stand_does_not_give_way_in_a_burst():
+    """The built-in ``snow-block`` (0.16 m of snow, tau_0 / (rho_0 g H) = 0.48, above the 0.25 of a
+    vertical cut's critical height 4 tau_0 / (rho g), Culmann) stands: over 0.5 s no particle moves
+    faster than 5 cm/s (measured peak 2.2 cm/s at 0.46 s; with the particle shear rate the lattice
+    gives way in a burst at 0.38 s, up to 25 cm/s: docs/physics.md#yield-check)."""
+    sim = snowsim.Simulation(snowsim.load_scene("snow-block"))
+    peak = 0.0
+    for _ in range(25):
+        sim.advance(0.02)
+        peak = max(peak, float(np.linalg.norm(sim.state.v, axis=1).max()))
+    assert peak < 0.05, peak
