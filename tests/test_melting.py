@@ -468,14 +468,14 @@ def test_melting_scene_errors_name_the_field(over, field, words):
     assert e.value.field == field and words in e.value.message and "scene.toml" in str(e.value)
 
 
-def _settled_water(regions, settle=1.0, samples=25):
+def _settled_water(regions, settle=1.0, samples=25, smoothing_ratio=2.0):
     """A 0.12 m wide walled column (frictionless walls, Newtonian snow and water of 30 and 75 Pa s,
     no sintering, implicit), settled for ``settle`` s, then sampled every 20 ms."""
     sc = scene_with({"simulation": {"pressure_solver": "implicit", "contact_solver": "implicit"},
                      "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.4], "wall": {"friction": 0.0}},
                      "sintering": {"enabled": False}, "heat": {"convection": 0.0},
                      "melting": {"enabled": True, "water_viscosity": 75.0},
-                     "snow": {"temperature": 0.0,
+                     "snow": {"temperature": 0.0, "smoothing_ratio": smoothing_ratio,
                               "viscosity": {"yield_stress": 0.0, "flow_index": 1.0, "consistency": 30.0}},
                      "regions": regions})
     sim = snowsim.Simulation(sc)
@@ -506,22 +506,51 @@ def test_settled_water_column_is_hydrostatic_at_its_own_density():
     assert -np.mean(slopes) * moment == pytest.approx(1000.0 * 9.81, rel=0.1)
 
 
+SNOW_OVER_WATER = [
+    {"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.12], "liquid_fraction": 1.0, "temperature": 0.0},
+    {"shape": "box", "min": [0, 0, 0.12], "max": [0.12, 0.12, 0.24], "temperature": 0.0}]
+
+
+def _interface_pressures(sim):
+    """(water's, snow's) pressure at the interface over the snow's weight per area: each phase's
+    layer within 1.5 cm of the interface (mid-way between the water's 99th and the snow's 1st
+    height percentile, inner 6 x 6 cm), brought to it with its own rho g."""
+    st = sim.state
+    z, water, snow = st.x[:, 2], st.phase == WATER, st.phase == SNOW
+    inner = np.all((st.x[:, :2] > 0.03) & (st.x[:, :2] < 0.09), axis=1)
+    zi = 0.5 * (np.percentile(z[water], 99) + np.percentile(z[snow], 1))
+    below = inner & water & (z > zi - 0.015)
+    above = inner & snow & (z < zi + 0.015)
+    weight = st.m[snow].astype(np.float64).sum() * 9.81 / 0.12**2
+    p_w = st.p[below].mean() - 1000.0 * 9.81 * (zi - z[below].mean())
+    p_s = st.p[above].mean() + st.rho[above].mean() * 9.81 * (z[above].mean() - zi)
+    return p_w / weight, p_s / weight
+
+
 @pytest.mark.slow
 def test_water_under_snow_carries_the_snow_at_the_interface():
-    """Snow 0.12 m over water 0.12 m, settled: the water's pressure at the interface (its layer within
-    1.5 cm below, brought to the interface by rho_w g) is the snow's weight per area within 5 %
-    (measured -0.4 %): no spurious jump on the water's side.  (The snow's layer just above reads 16 %
-    more: the snow stands 12 % steep, its kernel gradient's moment on the snow packing being 0.95,
+    """Snow 0.12 m over water 0.12 m, settled: the water's pressure at the interface is the snow's
+    weight per area within 5 % (measured -0.4 %): no spurious jump on the water's side.  (The
+    snow's layer just above reads 16 % more at the default h = 2 spacings: the snow stands 12 %
+    steep, its kernel gradient's moment on the snow packing being 0.95; see the next test and
     docs/physics.md#meltwater.)"""
-    pw, weight = [], []
-    for sim in _settled_water([
-            {"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, 0.12], "liquid_fraction": 1.0, "temperature": 0.0},
-            {"shape": "box", "min": [0, 0, 0.12], "max": [0.12, 0.12, 0.24], "temperature": 0.0}]):
-        st = sim.state
-        z, water, snow = st.x[:, 2], st.phase == WATER, st.phase == SNOW
-        inner = np.all((st.x[:, :2] > 0.03) & (st.x[:, :2] < 0.09), axis=1)
-        zi = 0.5 * (np.percentile(z[water], 99) + np.percentile(z[snow], 1))
-        below = inner & water & (z > zi - 0.015)
-        pw.append(st.p[below].mean() - 1000.0 * 9.81 * (zi - z[below].mean()))
-        weight.append(st.m[snow].astype(np.float64).sum() * 9.81 / 0.12**2)
-    assert np.mean(pw) == pytest.approx(np.mean(weight), rel=0.05)
+    pw = np.mean([_interface_pressures(sim)[0] for sim in _settled_water(SNOW_OVER_WATER)])
+    assert pw == pytest.approx(1.0, rel=0.05)
+
+
+@pytest.mark.slow
+def test_snow_and_water_pressures_meet_at_the_interface_as_the_kernel_widens():
+    """The same column at h = 2 and 3 spacings (snow.smoothing_ratio), 10 samples each.  The water's
+    side is the snow's weight within 5 % at both; the jump between the sides falls as the kernel
+    widens and at h = 3 the pressure is continuous within 5 % of the weight.  Measured (water's
+    side, snow's side): h = 2: 0.992, 1.132 (jump 0.139); h = 2.5: 1.008, 1.052 (0.044); h = 3:
+    0.964, 0.982 (0.018).  The jump is the snow's own gradient error (Wendland's C2 has moment
+    0.95 on the snow lattice at 2 spacings, 0.97 at 2.5), not a spurious interface force."""
+    jump = {}
+    for ratio in (2.0, 3.0):
+        sides = np.array([_interface_pressures(sim) for sim in _settled_water(SNOW_OVER_WATER, samples=10,
+                                                                              smoothing_ratio=ratio)])
+        p_w, p_s = sides.mean(axis=0)
+        assert p_w == pytest.approx(1.0, rel=0.05), (ratio, p_w, p_s)
+        jump[ratio] = abs(p_s - p_w)
+    assert jump[3.0] < 0.05 and jump[3.0] < 0.5 * jump[2.0], jump
