@@ -174,7 +174,6 @@ class RigidBodies:
             if ph[0] <= t + 1e-12:
                 active = k
         if active is not None and self.scripts[b][active][4]:
-            self._entered[b] = None  # a later phase's ramp starts from the velocities it is entered with
             return None
         return active
 
@@ -216,6 +215,8 @@ class RigidBodies:
         R = self.rotations()
         for b in range(self.n):
             k = self.phase(b, t + dt)
+            if k is None:
+                self._entered[b] = None  # a later phase's ramp starts from the velocities it is entered with
             w_now = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]
             D6 = self.damping6(b) if k is None else None
             if D6 is not None:
