@@ -13,9 +13,9 @@ advance in turn, --window simulated seconds each, so a disturbance of a shared m
 them.  Reported per run and per part of the stomp (press 0-0.15 s, stand 0.15-0.45 s, lift and
 after): CPU ms per step (all threads), wall ms per step, steps, viscosity CG iterations and
 pressure sweeps per step; and the overhead of melting on the whole run's mean step.  The whole run
-is the figure: the snowpack's one rearrangement of its initial lattice (docs/physics.md#meltwater)
-falls in the stand with one kernel and before it with the other, so a short window in the stand
-measures when it happens, not what melting costs.  ``wet-stomp`` (0 °C, melting under a +30 °C sole)
+is the figure: an event (a give-way of the snowpack, docs/physics.md#yield-check) can fall inside
+a short window in one run and outside it in the other, and the window then measures when it
+happens, not what melting costs.  ``wet-stomp`` (0 °C, melting under a +30 °C sole)
 is timed the same way: its steps differ (other physics), so it is a reference, not the overhead.
 """
 
