@@ -32,7 +32,7 @@ class Model:
     contact_solver: ``"explicit"`` or ``"implicit"`` (viscosity: ``viscosity.implicit``);
     heat_enabled, sintering_enabled: whether those stages run; melting: the enthalpy model's
     parameters (None when melting.enabled is false); metrics: what the adhesion metrics measure
-    with; n_bodies: rigid bodies.
+    with; n_bodies: rigid bodies; held: some regions are fixed (``regions[].fixed``, ``stages.hold``).
     """
 
     sph: SPHParams
@@ -49,6 +49,7 @@ class Model:
     melting: MeltingParams | None
     metrics: MetricsParams
     n_bodies: int
+    held: bool = False
 
 
 def build(scene: Scene) -> tuple[Model, dict, object]:
@@ -74,6 +75,7 @@ def build(scene: Scene) -> tuple[Model, dict, object]:
         melting=melting,
         metrics=MetricsParams.from_config(c, sph),
         n_bodies=bodies.n,
+        held=any(r["fixed"] for r in c["regions"]),
     )
     return model, initial, bodies
 

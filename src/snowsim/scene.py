@@ -481,6 +481,7 @@ def _cross_checks(cfg: dict, file: str):
         raise SceneError(file, "heat.kernel_ratio", f"must be <= snow.smoothing_ratio ({snow['smoothing_ratio']!r}): "
                          f"the heat kernel uses the SPH neighbour list; got {heat['kernel_ratio']!r}")
     _check_melting(cfg, file)
+    _check_fixed(cfg, file)
     _check_bodies(cfg, file, snow_points, total)
     for i, b in enumerate(cfg["bodies"]):
         name = f"bodies[{i}]"
@@ -498,6 +499,25 @@ def _cross_checks(cfg: dict, file: str):
         if b["motion"] == "scripted" and (not starts or starts[0] > 0):
             raise SceneError(file, f"{name}.script", "a 'scripted' body needs a phase starting at 0 "
                              "(or use motion = 'dynamic' to fall freely until the first phase)")
+
+
+def _check_fixed(cfg: dict, file) -> None:
+    """A fixed region (held in place, ``stages.hold``) starts at rest, and runs with the explicit pressure
+    (the implicit pressure's sweeps move every material particle) and leaves some snow free."""
+    fixed = [i for i, r in enumerate(cfg["regions"]) if r["fixed"]]
+    if not fixed:
+        return
+    for i in fixed:
+        if any(c != 0.0 for c in cfg["regions"][i]["velocity"]):
+            raise SceneError(file, f"regions[{i}].velocity", f"a fixed region is held at rest: must be [0, 0, 0], "
+                             f"got {cfg['regions'][i]['velocity']!r}")
+    if cfg["simulation"]["pressure_solver"] != "explicit":
+        raise SceneError(file, f"regions[{fixed[0]}].fixed", "fixed regions with simulation.pressure_solver = "
+                         "'implicit' are not yet available: the implicit pressure solve does not hold particles; "
+                         "use 'explicit'")
+    if len(fixed) == len(cfg["regions"]) and not cfg["bodies"]:
+        raise SceneError(file, f"regions[{fixed[0]}].fixed", "every region is fixed and there are no bodies: "
+                         "nothing would move")
 
 
 def _check_melting(cfg: dict, file) -> None:

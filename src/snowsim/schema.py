@@ -406,6 +406,8 @@ REGION = Section(
         # initial liquid water fraction (melting.enabled): 0 dry snow, 1 water; the lattice is packed to the mixture's rest density
         # initial refrozen fraction (melting.enabled): ice that was meltwater, a melt-freeze crust
         "refrozen_fraction": Field("float", 0.0, "Initial refrozen (mass) fraction r (needs melting.enabled): snow that melted and refroze, a melt-freeze crust, (1 + melting.refreeze_hardening r) times as strong; at most 1 - liquid_fraction.", "", lo=0.0, hi=1.0),
+        # held in place: frozen ground, a rough no-slip wall (density, stress, heat and sintering as snow)
+        "fixed": Field("bool", False, "Hold the region's particles in place for the whole run: frozen ground or a rough, no-slip wall. They are snow in every other respect (density, pressure, stress, heat, sintering), so the snow next to them sticks and shears against them. Needs simulation.pressure_solver = 'explicit' and velocity = [0, 0, 0] (docs/physics.md#fixed-regions).", ""),
         "liquid_fraction": Field("float", 0.0, "Initial liquid (mass) fraction w (needs melting.enabled): 0 dry snow, in (0, 1) wet snow at the melting point, 1 water. The region's lattice spacing is snow.spacing (rho_snow / rho0(w))^(1/3), so it starts at its rest density.", "", lo=0.0, hi=1.0),
     },
 )

@@ -154,13 +154,13 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
     """Initial per-particle values (float64 / int arrays by field name) and the rigid bodies of a
     validated scene configuration: the regions' snow particles, then each body's particles.
 
-    Fields: x, v, m, phase, body, id, T, k_cond, friction, q_sint, r_local, w, refrozen, radius (see the
+    Fields: x, v, m, phase, body, id, T, k_cond, friction, q_sint, r_local, w, refrozen, radius, held (see the
     stages' specs).
     """
     snow = config["snow"]
     rng = np.random.default_rng(seed)
     s = spacing
-    xs, vs, temps, kc, fr, rl, bod, qs, ws, rf = [], [], [], [], [], [], [], [], [], []
+    xs, vs, temps, kc, fr, rl, bod, qs, ws, rf, hd = [], [], [], [], [], [], [], [], [], [], []
     for r in config["regions"]:
         pts = region_points(r, region_spacing(config, r))
         if r["jitter"] > 0:
@@ -175,6 +175,7 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
         bod.append(np.full(len(pts), -1))
         ws.append(np.full(len(pts), r.get("liquid_fraction", 0.0)))
         rf.append(np.full(len(pts), r.get("refrozen_fraction", 0.0)))
+        hd.append(np.full(len(pts), 1 if r.get("fixed", False) else 0))
     names, X0, q0, V0, W0, masses, inertias, scripts, scripted = [], [], [], [], [], [], [], [], []
     for b_index, b in enumerate(config["bodies"]):
         pts = body_points(b, s)
@@ -195,6 +196,7 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
         bod.append(np.full(len(pts), b_index))
         ws.append(np.zeros(len(pts)))
         rf.append(np.zeros(len(pts)))
+        hd.append(np.zeros(len(pts)))
         names.append(b["name"])
         X0.append(com)
         q0.append(q)
@@ -223,5 +225,6 @@ def initial_particles(config: dict, spacing: float, mass: float, seed: int) -> t
         "w": np.concatenate(ws),
         "refrozen": np.concatenate(rf),
         "radius": np.full(n, 0.5 * s),
+        "held": np.concatenate(hd).astype(np.int8),
     }
     return initial, bodies

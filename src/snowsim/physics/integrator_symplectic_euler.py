@@ -64,6 +64,23 @@ def min_ratio(rho, eta):
 
 
 @njit(cache=True)
+def zero_rows(a, mask):
+    """a[i] = 0 where mask[i] != 0 (a of shape (n,) or (n, c))."""
+    for i in range(a.shape[0]):
+        if mask[i] != 0:
+            a[i] = 0.0
+
+
+@njit(cache=True)
+def dirichlet_rows(phase, held, use_held, out):
+    """out[i] = 1 where particle i's velocity is given, not solved for: object particles (they move
+    with their body) and, with ``use_held``, held particles (held[i] != 0, ``stages.hold``); else 0."""
+    for i in range(phase.shape[0]):
+        given = phase[i] == OBJECT or (use_held and held[i] != 0)
+        out[i] = 1 if given else 0
+
+
+@njit(cache=True)
 def zero_on_objects(a, phase):
     """a[i] = 0 where phase[i] == OBJECT (object particles)."""
     for i in range(a.shape[0]):

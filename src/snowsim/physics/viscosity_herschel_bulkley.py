@@ -42,7 +42,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from . import FASTMATH, OBJECT
+from . import FASTMATH
+from .integrator_symplectic_euler import dirichlet_rows, zero_rows
 from .sym3 import store6, sym3_apply, sym3_inverse
 
 GAMMA_FLOOR = 1e-12
@@ -310,17 +311,19 @@ def operator_finish(m, u, a_visc, inv_dt, use_ac, ac, out):
 
 
 @njit(parallel=True, cache=True)
-def cg_init(m, v_star, inv_dt, use_ac, ac, au, pinv, phase, r, z, p):
+def cg_init(m, v_star, inv_dt, use_ac, ac, au, pinv, given, r, z, p):
     """r = b - A u with b = m v*/dt (m C v*/dt with ``use_ac``); z = p = P r (P: ``block_preconditioner``).
     Returns (r.z, b.P b).
 
-    Rows of object particles (phase OBJECT) are fixed velocities, not unknowns:
-    their residual is 0, so search directions never change them.
+    Rows with given[i] != 0 (object particles, held particles: ``dirichlet_rows``) are given
+    velocities, not unknowns: their residual is 0, so search directions never change them, and
+    the free rows converge to A_ff u_f = b_f - A_fg u_g (the given velocities' pull on the free
+    snow is in the residual's A u term).
     """
     rz = 0.0
     bb = 0.0
     for i in prange(r.shape[0]):
-        free = 1.0 if phase[i] != OBJECT else 0.0
+        free = 1.0 if given[i] == 0 else 0.0
         wx, wy, wz = v_star[i, 0], v_star[i, 1], v_star[i, 2]
         if use_ac:
             wx, wy, wz = sym3_apply(ac, i, wx, wy, wz)
@@ -347,11 +350,11 @@ def dot3(a, b):
 
 
 @njit(parallel=True, cache=True)
-def cg_update(alpha, p, ap, pinv, phase, u, r, z):
+def cg_update(alpha, p, ap, pinv, given, u, r, z):
     """u += alpha p; r -= alpha A p (free rows only); z = P r.  Returns r.z."""
     rz = 0.0
     for i in prange(u.shape[0]):
-        free = 1.0 if phase[i] != OBJECT else 0.0
+        free = 1.0 if given[i] == 0 else 0.0
         for c in range(3):
             u[i, c] += alpha * p[i, c]
             r[i, c] -= alpha * ap[i, c] * free
@@ -371,8 +374,8 @@ def cg_direction(beta, z, p):
 
 
 @njit(cache=True)
-def restore_momentum(m, v_star, u, phase):
-    """Shift the snow's u uniformly so that sum m u = sum m v* over snow particles.
+def restore_momentum(m, v_star, u, given):
+    """Shift the snow's u uniformly so that sum m u = sum m v* over the free rows (given[i] == 0).
 
     The exact backward-Euler solution conserves momentum (the pair forces are
     antisymmetric, so the rows of A sum to m u / dt); a truncated CG iterate
@@ -382,31 +385,31 @@ def restore_momentum(m, v_star, u, phase):
     mt = 0.0
     d = np.zeros(3)
     for i in range(m.shape[0]):
-        if phase[i] != OBJECT:
+        if given[i] == 0:
             mt += m[i]
             for c in range(3):
                 d[c] += m[i] * (v_star[i, c] - u[i, c])
     if mt > 0.0:
         for i in range(m.shape[0]):
-            if phase[i] != OBJECT:
+            if given[i] == 0:
                 for c in range(3):
                     u[i, c] += d[c] / mt
 
 
 @njit(cache=True)
-def warm_guess(v_star, a_prev, dt, phase, u):
-    """u = v* + dt a_prev on snow rows (a_prev: the viscous acceleration of the last step), v* on objects."""
+def warm_guess(v_star, a_prev, dt, given, u):
+    """u = v* + dt a_prev on free rows (a_prev: the viscous acceleration of the last step), v* on given rows."""
     for i in range(u.shape[0]):
-        c = dt if phase[i] != OBJECT else 0.0
+        c = dt if given[i] == 0 else 0.0
         for k in range(3):
             u[i, k] = v_star[i, k] + c * a_prev[i, k]
 
 
 @njit(cache=True)
-def viscous_change(v_star, u, inv_dt, phase, a_out):
-    """a_out = (u - v*) / dt on snow rows, 0 on objects: the viscous acceleration this step applied."""
+def viscous_change(v_star, u, inv_dt, given, a_out):
+    """a_out = (u - v*) / dt on free rows, 0 on given rows: the viscous acceleration this step applied."""
     for i in range(u.shape[0]):
-        c = inv_dt if phase[i] != OBJECT else 0.0
+        c = inv_dt if given[i] == 0 else 0.0
         for k in range(3):
             a_out[i, k] = (u[i, k] - v_star[i, k]) * c
 
@@ -431,16 +434,25 @@ class ImplicitViscosity:
         self.last_converged = True
         self.last_eta_updates = 0
         self._no_ac = np.zeros((1, 6), dtype=dtype)
+        self._given = np.zeros(n, dtype=np.int8)  # 1: a row whose velocity is given (dirichlet_rows)
+        self._noslip = None  # the no-slip extension of held rows (wall_noslip_adami2012), per solve
         self._use_ac = False
         self._ac = self._no_ac
 
     def _apply(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, out):
+        ns = self._noslip
+        if ns is not None:  # the held rows of u (not unknowns) carry the extended velocity P u
+            ns.extend(u)
         velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
         viscous_stress(self.gradv, eta, self.tau)
         stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
+        if ns is not None:
+            ns.gather(m, self.a_visc)
         operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, out)
+        if ns is not None:
+            zero_rows(out, self._given)
 
-    def _iterate(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, phase, u, rz, target, it):
+    def _iterate(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, u, rz, target, it):
         """CG iterations from the state in r, z, p until r.z <= target or max_iter; returns (r.z, it)."""
         while rz > target and it < self.max_iter:
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, self.p, self.ap)
@@ -448,19 +460,25 @@ class ImplicitViscosity:
             if not pap > 0.0:
                 break
             alpha = rz / pap
-            rz_new = cg_update(alpha, self.p, self.ap, self.pinv, phase, u, self.r, self.z)
+            rz_new = cg_update(alpha, self.p, self.ap, self.pinv, given, u, self.r, self.z)
             cg_direction(rz_new / rz, self.z, self.p)
             rz = rz_new
             it += 1
         return rz, it
 
     def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, phase, a_prev=None, contact=None,
-              yield_law=None, eta_updates=0):
+              yield_law=None, eta_updates=0, held=None, noslip=None):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
         Rows with phase OBJECT keep u = v* (object particles; viscosity does not
-        couple them to the snow).  The tolerance is relative to the residual at
-        u = v* (the viscous force at v*).  a_prev, if given, is the viscous
+        couple them to the snow), and so do held particles (``held`` given, held[i] != 0:
+        ``stages.hold``; they are coupled, so the free snow feels them as a no-slip boundary at
+        their velocity v*, and the momentum is not restored: the ground takes momentum).
+        noslip (``wall_noslip_adami2012.NoSlipWall``), if given with held: the held rows enter the
+        viscous operator at the extended velocity of the free flow (a no-slip wall without the
+        kink of a zero velocity); u's held rows are left at that velocity (the caller holds them).
+
+        The tolerance is relative to the residual at u = v* (the viscous force at v*).  a_prev, if given, is the viscous
         acceleration of the previous step (same particle order): the solve then
         starts from u = v* + dt a_prev when that residual is smaller (warm
         start; in a slowly changing flow it is much smaller), and a_prev is
@@ -485,45 +503,54 @@ class ImplicitViscosity:
         steps).  ``last_eta_updates`` counts the updates made.
         """
         inv_dt = 1.0 / dt
+        given = self._given
+        if given.shape[0] != phase.shape[0]:
+            given = self._given = np.zeros(phase.shape[0], dtype=np.int8)
+        dirichlet_rows(phase, phase if held is None else held, held is not None, given)
+        self._noslip = noslip if held is not None else None
         self._use_ac = contact is not None
         self._ac = contact if contact is not None else self._no_ac
         block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.pinv)
         u[:] = v_star
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-        rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, phase, self.r, self.z, self.p)
+        rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z, self.p)
         # stop when the preconditioned residual has dropped by ``tol`` relative to the
         # residual at u = v* (the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
         if a_prev is not None and rz > target:
-            warm_guess(v_star, a_prev, dt, phase, u)
+            warm_guess(v_star, a_prev, dt, given, u)
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-            rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, phase, self.r, self.z,
+            rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z,
                                  self.p)
             if rz_warm < rz:
                 rz = rz_warm
             else:  # the old change is no help (e.g. right after an impact): start from v* again
                 u[:] = v_star
                 self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-                rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, phase, self.r, self.z,
+                rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z,
                                 self.p)
-        rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, phase, u, rz, target, 0)
+        rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, u, rz, target, 0)
         self.last_eta_updates = 0
         for _ in range(eta_updates if yield_law is not None else 0):
+            if self._noslip is not None:
+                self._noslip.extend(u)
             velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
             yield_law.evaluate(self.gradv, phase, eta)
             self.last_eta_updates += 1
             viscous_stress(self.gradv, eta, self.tau)
             stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
+            if self._noslip is not None:
+                self._noslip.gather(m, self.a_visc)
             operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, self.ap)
-            rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, phase, self.r, self.z,
+            rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z,
                             self.p)
             if rz <= target:  # u is the solution for the eta of its own shear rate
                 break
-            rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, phase, u, rz, target, it)
-        if not self._use_ac:
-            restore_momentum(m, v_star, u, phase)
+            rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, u, rz, target, it)
+        if not self._use_ac and held is None:
+            restore_momentum(m, v_star, u, given)
         if a_prev is not None:
-            viscous_change(v_star, u, inv_dt, phase, a_prev)
+            viscous_change(v_star, u, inv_dt, given, a_prev)
         self.last_iterations = it
         self.last_converged = bool(rz <= target)
         return it

@@ -21,6 +21,7 @@ from .contacts import (
     WallContacts,
 )
 from .heat import HeatRate, TemperatureUpdate
+from .hold import HoldAcceleration, HoldVelocity, NoSlipWeights
 from .integrator import CommitVelocity, Drift, Kick, Kinematics, SimulationError, TimeStep
 from .melting import EnthalpyRate, PhaseChange, WetSintering, WetYieldLaw
 from .multiphase import (
@@ -49,11 +50,12 @@ __all__ = ["ContactLinearisation", "SimulationError", "Stage", "StepData", "Step
 
 class Plan:
     """The stages of one step by where they go: ``forces`` (at the start-of-step state, before the
-    time step; ``measure_first``: the kinematics are measured before these), ``solves`` (after the
-    kick, in order), ``after_solves`` (once the velocity is final)."""
+    time step; ``measure_first``: the kinematics are measured before the contact forces),
+    ``solves`` (after the kick, in order), ``after_solves`` (once the velocity is final)."""
 
     def __init__(self):
-        self.forces, self.measure_first, self.solves, self.after_solves = [], [], [], []
+        self.forces, self.solves, self.after_solves = [], [], []
+        self.measure_first = False
 
 
 PRESSURE_FORCES = {"symmetric": PressureGravity, "mueller2003": PressureGravity,
@@ -92,7 +94,7 @@ def _explicit_contacts(model, plan: Plan, bodies: bool):
 
 def _implicit_contacts(model, plan: Plan, bodies: bool):
     b = ImplicitContactBuffers()
-    plan.measure_first = [Kinematics()]  # the force limit must not see the contact accelerations
+    plan.measure_first = True  # the force limit must not see the contact accelerations
     plan.solves.insert(0, ("contacts", ImplicitContactSolve(model.sph, model.contacts, b)))
     plan.after_solves += ([ImplicitContactReaction(model.contacts, b)] if bodies else []) + [ContactAcceleration(b)]
     stages = [ContactStart(b), WallContacts(model.sph, model.contacts, b)]
@@ -116,7 +118,7 @@ def _explicit_viscosity(model, plan: Plan, bodies: bool):
 
 def _implicit_viscosity(model, plan: Plan, bodies: bool):
     law = _yield_law(model, bodies)
-    plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law)))
+    plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law, held=model.held)))
     return [ViscosityFromVelocity(law)]
 
 
@@ -143,7 +145,8 @@ def build(model) -> list[Stage]:
     sort + neighbours, density (+ equation of state), pair gradients, pressure and gravity,
     sintering, contacts, viscosity, heat rates; time step; kick; the implicit solves (contacts,
     pressure, viscosity) or the velocity taken as it is; contact reactions, forces on the bodies;
-    drift, temperatures, body motion.
+    drift, temperatures, body motion.  With fixed regions (``model.held``) the hold stages
+    (``stages.hold``) keep their particles at rest.
     """
     sph, bodies = model.sph, model.n_bodies > 0
     visc_on = model.viscosity.enabled
@@ -154,20 +157,27 @@ def build(model) -> list[Stage]:
     density = Density(sph, model.pressure) if model.melting is None else DensityMultiphase(sph, model.pressure,
                                                                                            model.melting)
     forces = [CellSort(sph), density, *plan.forces, PairGradients(sph, visc_on and bodies),
-              *pressure]
+              *([NoSlipWeights(sph.h)] if visc_on and model.held else []), *pressure]
     if model.sintering_enabled:
         forces.append(Sintering(sph, model.sintering) if model.melting is None
                       else WetSintering(sph, model.sintering, model.melting))
     heat_rate, heat_update = HEAT_MODELS[model.melting is not None](model) if model.heat_enabled else (None, None)
-    forces += [*plan.measure_first, *contacts, *viscosity]
+    held = model.held
+    measure = ([HoldAcceleration()] if held else []) + [Kinematics()]
+    forces += [*(measure if plan.measure_first else []), *contacts, *viscosity]
     if model.heat_enabled:
         forces.append(heat_rate)
     if not plan.measure_first:
-        forces.append(Kinematics())
-    solves = [s for _, s in plan.solves]
+        forces += measure
+    solves = [HoldVelocity("v_star")] if held else []
+    for name, s in plan.solves:
+        solves.append(s)
+        if held and name == "contacts":  # the contact step moved held particles pressed by a body
+            solves.append(HoldVelocity("v_star"))
     if not any(name == "viscosity" for name, _ in plan.solves):
         solves.append(CommitVelocity())
-    after = [*plan.after_solves] + ([BodyForces(sph)] if bodies else []) + [Drift(sph)]
+    after = ([HoldVelocity("v")] if held else []) + [*plan.after_solves] + ([BodyForces(sph)] if bodies else [])
+    after.append(Drift(sph))
     if model.heat_enabled:
         after.append(heat_update)
     if bodies:

@@ -77,7 +77,9 @@ class StepData:
     [m/s], (n, 3); contacts: the implicit contacts' linearisation (None without them);
     object_force: the contact forces on object particles [N], (n, 3) (None without bodies);
     object_damping: their 3x3 contact damping [N s/m], (n, 6), for the bodies' implicit update
-    (None without implicit contacts); stats: the run's counters.
+    (None without implicit contacts); noslip: this step's no-slip extension of the held particles'
+    velocity for the viscous stress (``physics.wall_noslip_adami2012.NoSlipWall``; None without
+    fixed regions); stats: the run's counters.
     """
 
     stats: StepStats
@@ -94,6 +96,7 @@ class StepData:
     contacts: ContactLinearisation | None = None
     object_force: np.ndarray | None = None
     object_damping: np.ndarray | None = None
+    noslip: object | None = None
 
     def begin(self, t_limit: float):
         self.t_limit = t_limit

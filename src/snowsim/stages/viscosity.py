@@ -72,9 +72,12 @@ class YieldLaw:
         self._objects = has_bodies
         self._h2 = h * h
         self._avg = None
+        self._held = None
 
     def bind(self, state, step: StepData):
-        """The positions and neighbour list of this step (for the kernel average)."""
+        """The positions and neighbour list of this step (for the kernel average), and the held
+        particles when the no-slip extension runs (``stages.hold``)."""
+        self._held = state.held if step.noslip is not None else None
         if self.p.averaged:
             self._x, self._phase, self._nbr_start, self._nbr = state.x, state.phase, step.nbr_start, step.nbr
 
@@ -86,6 +89,11 @@ class YieldLaw:
             hb.kernel_average_gradient(self._x, self._phase, self._nbr_start, self._nbr, self._h2, gradv, self._avg)
             gradv = self._avg
         self._eta(gradv, phase, eta)
+        if self._held is not None:
+            # held particles carry no stress of their own: their extended velocity shapes the free
+            # snow's gradient, but their own gradient (one-sided, read against the deeper held layers
+            # at rest) would put the kink back into the wall's stress (physics.wall_noslip_adami2012)
+            integ.zero_rows(eta, self._held)
 
     def _eta(self, gradv, phase, eta):
         """eta of the gradient the law reads (``stages.melting.WetYieldLaw`` replaces this)."""
@@ -93,6 +101,16 @@ class YieldLaw:
         p.law(gradv, p.mu, p.flow_index, p.yield_stress, p.regularisation, p.eta_max, eta)
         if self._objects:
             integ.zero_on_objects(eta, phase)
+
+
+def _extended(v, noslip, scratch):
+    """v, or with held particles (noslip given) a copy whose held rows carry the extended velocity
+    of the free flow (``physics.wall_noslip_adami2012``): the velocity the viscous stress reads."""
+    if noslip is None:
+        return v
+    scratch[:] = v
+    noslip.extend(scratch)
+    return scratch
 
 
 class ExplicitViscosity(Stage):
@@ -108,13 +126,17 @@ class ExplicitViscosity(Stage):
         self._gradv = np.zeros((n, 9), dtype=real)
         self._tau = np.zeros((n, 6), dtype=real)
         self._a_visc = np.zeros((n, 3), dtype=real)
+        self._v_ext = np.zeros((n, 3), dtype=real)
 
     def apply(self, state, step: StepData):
-        hb.velocity_gradient(state.v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
+        v = _extended(state.v, step.noslip, self._v_ext)
+        hb.velocity_gradient(v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
         self.law.bind(state, step)
         self.law.evaluate(self._gradv, state.phase, state.eta)
         hb.viscous_stress(self._gradv, state.eta, self._tau)
         hb.stress_divergence_acceleration(state.rho, self._tau, step.nbr_start, step.nbr, step.grad_v, self._a_visc)
+        if step.noslip is not None:
+            step.noslip.gather(state.m, self._a_visc)
         integ.add_into(state.acc, self._a_visc)
 
     def limits(self, state, step):
@@ -132,12 +154,14 @@ class ViscosityFromVelocity(Stage):
 
     def allocate(self, n, real):
         self._gradv = np.zeros((n, 9), dtype=real)
+        self._v_ext = np.zeros((n, 3), dtype=real)
 
     def apply(self, state, step: StepData):
         self.law.bind(state, step)  # the implicit solve's eta updates evaluate the law too
         if state.eta_of_v:
             return
-        hb.velocity_gradient(state.v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
+        v = _extended(state.v, step.noslip, self._v_ext)
+        hb.velocity_gradient(v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
         self.law.evaluate(self._gradv, state.phase, state.eta)
 
 
@@ -147,8 +171,8 @@ class ImplicitViscositySolve(Stage):
 
     name = "implicit_viscosity"
 
-    def __init__(self, params: ViscosityParams, law: YieldLaw):
-        self.p, self.law = params, law
+    def __init__(self, params: ViscosityParams, law: YieldLaw, held: bool = False):
+        self.p, self.law, self.held = params, law, held  # held: held particles are given rows (stages.hold)
         carried = params.eta_updates > 0
         self.fields = ((FieldSpec("eta", 0, "real", "Pa s", "effective viscosity (carried: that of v)", True),)
                        if carried else ())
@@ -163,10 +187,12 @@ class ImplicitViscositySolve(Stage):
         p, solver = self.p, self.solver
         it = solver.solve(state.m, state.rho, state.eta, step.nbr_start, step.nbr, step.grad_v, step.dt, step.v_star,
                           state.v, state.phase, state.a_visc if p.warm_start else None,
-                          step.contacts.amat if step.contacts is not None else None, self.law, p.eta_updates)
+                          step.contacts.amat if step.contacts is not None else None, self.law, p.eta_updates,
+                          state.held if self.held else None, step.noslip)
         state.eta_of_v = solver.last_eta_updates > 0
         s = step.stats
         s.eta_updates += solver.last_eta_updates
         s.cg_iterations += it
         s.cg_iterations_max = max(s.cg_iterations_max, it)
         s.cg_unconverged += 0 if solver.last_converged else 1
+

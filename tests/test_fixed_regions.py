@@ -1,0 +1,118 @@
+"""Fixed regions (``regions[].fixed``, ``stages.hold``): held snow, a no-slip rough boundary.
+
+Reference flow: a Newtonian film of thickness H on a plane inclined at theta,
+no-slip at the floor (z = 0), free surface at z = H, steady (Nusselt film;
+Bird, Stewart & Lightfoot, Transport Phenomena, §2.2)::
+
+    mu du/dz = rho g sin(theta) (H - z),   u(z) = (rho g sin(theta) / mu) (H z - z^2 / 2),
+    u(H) = rho g sin(theta) H^2 / (2 mu)
+
+The viscous acceleration of that profile is -g sin(theta) everywhere (it
+balances gravity along the slope).  Tolerances are those of the discretisation
+at h = 2 spacings, measured: on the lattice the plain SPH two-pass operator
+reads the interior at 90 % (the kernel's second moment), the layer as a whole
+at 84 % (the floor layer at 62 %); without the no-slip extension of the held
+particles' velocity (``physics.wall_noslip_adami2012``) a channel between two
+held walls read 51 % of the balance.
+
+The slab is 12 spacings deep between free-slip box walls and only particles
+more than h from those walls are measured: a box wall cuts the kernel, and in
+a 4-spacing slab the interior read 77 % of the balance and the film ran at 1.8x
+its speed.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from helpers import scene
+
+import snowsim
+
+RHO, G, H, S = 400.0, 9.81, 0.05, 0.005
+MU = 20.0  # Pa s: the film reaches its steady state in ~ 4 H^2 rho / (pi^2 mu) = 0.02 s per e-fold
+THETA = math.radians(30.0)
+L, D, NW = 0.4, 12 * S, 3  # length, slab depth, held floor layers
+
+
+def _film(duration=0.3, consistency=MU, integration="implicit", yield_stress=0.0):
+    gs = G * math.sin(THETA)
+    return scene({
+        "simulation": {"duration": duration, "fps": 20, "gravity": [gs, 0.0, -G * math.cos(THETA)]},
+        "domain": {"min": [-0.1, 0.0, -NW * S - 0.01], "max": [L + 0.2, D, 0.12], "walls": ["y-", "y+"],
+                   "wall": {"friction": 0.0, "tangential_damping_ratio": 0.0}},
+        "snow": {"density": RHO, "spacing": S,
+                 "viscosity": {"yield_stress": yield_stress, "flow_index": 1.0, "consistency": consistency,
+                               "integration": integration}},
+        "heat": {"enabled": False}, "sintering": {"enabled": False},
+        "regions": [{"shape": "box", "min": [0.0, 0.0, 0.0], "max": [L, D, H]},
+                    {"shape": "box", "min": [-0.1, 0.0, -NW * S], "max": [L + 0.2, D, 0.0], "fixed": True}],
+    }, base={"name": "film"})
+
+
+def _nusselt(z):
+    return RHO * G * math.sin(THETA) / MU * (H * z - z * z / 2)
+
+
+def _window(st):
+    """Free particles of the film's middle: 5 cm either side of x = L/2, more than h from the box walls."""
+    x = st.x
+    return (st.held == 0) & (np.abs(x[:, 0] - L / 2) < 0.05) & (np.abs(x[:, 1] - D / 2) < D / 2 - 2 * S - 1e-4)
+
+
+def test_held_particles_do_not_move_and_the_film_runs_over_them():
+    sim = snowsim.Simulation(_film(duration=0.05))
+    x0 = sim.state.by_id("x").copy()
+    held = sim.state.by_id("held") == 1
+    assert held.sum() == int(round((L + 0.3) / S)) * 12 * NW
+    sim.advance(0.05)
+    x1, v1 = sim.state.by_id("x"), sim.state.by_id("v")
+    assert np.array_equal(x1[held], x0[held])  # not a rounding's worth: they are never moved
+    assert np.all(v1[held] == 0.0)
+    assert v1[~held, 0].mean() > 0.005  # the film slides down the slope (+x)
+
+
+def test_the_nusselt_profile_is_in_balance_with_gravity_at_the_held_floor():
+    # explicit viscosity, the same positions with and without: the difference is the viscous acceleration
+    accs = []
+    for mu in (MU, 0.0):
+        sim = snowsim.Simulation(_film(consistency=mu, integration="explicit"))
+        st = sim.state
+        z = st.x[:, 2].astype(np.float64)
+        st.v[:, 0] = np.where(st.held == 0, _nusselt(np.clip(z, 0.0, H)), 0.0)
+        sim.evaluate(time_step=False)
+        accs.append(st.acc[:, 0].astype(np.float64).copy())  # in cell order (evaluate sorts; v follows)
+        sel, z_sel = _window(st), st.x[:, 2].astype(np.float64)
+    a_visc = (accs[0] - accs[1])[sel]
+    want = -G * math.sin(THETA)
+    interior = (z_sel[sel] > 2 * S) & (z_sel[sel] < H - 2 * S)
+    assert a_visc[interior].mean() == pytest.approx(want, rel=0.12)  # measured 0.89 of it
+    assert a_visc.mean() == pytest.approx(want, rel=0.20)  # measured 0.84 (floor layer 0.62)
+
+
+@pytest.mark.slow
+def test_a_newtonian_film_on_a_held_floor_runs_at_the_nusselt_speed():
+    sim = snowsim.Simulation(_film(duration=0.3))
+    st = sim.state
+    speeds = []
+    for _ in range(2):  # t = 0.25 s and 0.3 s: about 12 e-folds of the start-up
+        sim.advance(0.25 if not speeds else 0.05)
+        sel = _window(st)
+        top = sel & (st.x[:, 2] > H - 2 * S)
+        speeds.append(float(st.v[top, 0].mean()))
+    u_s = _nusselt(H - S)  # the top two layers' mean height, about H - S
+    for u in speeds:
+        assert u == pytest.approx(u_s, rel=0.05)  # measured -1.4 % at both times
+
+
+def test_fixed_regions_are_checked():
+    base = {"regions": [{"shape": "box", "min": [0.05, 0.05, 0.02], "max": [0.15, 0.15, 0.1]},
+                        {"shape": "box", "min": [0.0, 0.0, 0.0], "max": [0.2, 0.2, 0.02], "fixed": True}]}
+    scene(base)  # valid
+    bad = {"regions": [base["regions"][0], {**base["regions"][1], "velocity": [0.0, 0.0, -1.0]}]}
+    with pytest.raises(snowsim.scene.SceneError, match=r"regions\[1\]\.velocity.*held at rest"):
+        scene(bad)
+    with pytest.raises(snowsim.scene.SceneError, match=r"regions\[1\]\.fixed.*implicit.*not yet"):
+        scene({**base, "simulation": {"pressure_solver": "implicit"}})
+    with pytest.raises(snowsim.scene.SceneError, match=r"regions\[0\]\.fixed.*nothing would move"):
+        scene({"regions": [{**base["regions"][1]}]})
