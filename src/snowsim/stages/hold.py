@@ -4,7 +4,7 @@ A held particle is snow in every other respect: it has a density and a
 pressure, carries stress, conducts heat and sinters, so the free snow next to
 it sees a full kernel of material and a no-slip, rough boundary -- frozen
 ground, a rough wall, the floor of a channel (the closed-form flows of
-``tests/test_plug_flow.py``).  This is the fixed "dummy particle" boundary of
+``tests/test_fixed_regions.py``).  This is the fixed "dummy particle" boundary of
 SPH (Morris, Fox & Zhu 1997; Adami, Hu & Adams 2012) with the boundary
 particles' stresses taken from their own velocity gradient.
 
