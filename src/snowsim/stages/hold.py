@@ -5,8 +5,9 @@ pressure, carries stress, conducts heat and sinters, so the free snow next to
 it sees a full kernel of material and a no-slip, rough boundary -- frozen
 ground, a rough wall, the floor of a channel (the closed-form flows of
 ``tests/test_fixed_regions.py``).  This is the fixed "dummy particle" boundary of
-SPH (Morris, Fox & Zhu 1997; Adami, Hu & Adams 2012) with the boundary
-particles' stresses taken from their own velocity gradient.
+SPH (Morris, Fox & Zhu 1997; Adami, Hu & Adams 2012): for the viscous stress the
+boundary particles carry the velocity extended from the free flow and no stress
+of their own (``physics.wall_noslip_adami2012``).
 
 Holding is done where the velocity is made, not by undoing motion afterwards:
 
