@@ -182,6 +182,8 @@ VISCOSITY = Section(
         "regularisation": _pos("Papanastasiou exponent m in tau_0 (1 - exp(-m |gamma|)) / |gamma|.", 100.0, "s", hi=1e9),
         # which velocity gradient the yield law's shear rate is taken from
         "shear_rate": Field("choice", "kernel_average", "Velocity gradient the yield law's shear rate gamma is taken from: 'kernel_average' (default: its Shepard average over the kernel, same phase: particle-scale noise cancels and lowers eta less; a Bingham cube on a frictionless floor slumps about 3x less at 4,096-8,000 particles, and a resting block no longer gives way in a burst, docs/physics.md#yield-check) or 'particle' (each particle's own SPH gradient, the paper's reading). The stress is eta times each particle's own D either way.", choices=("particle", "kernel_average")),
+        # share of the pair form in the viscous force (0: the paper's two-pass operator alone)
+        "pair_fraction": Field("float", 0.0, "Share f of the central pair form (Monaghan 2005) in the viscous force: (1 - f) times the paper's two-pass operator (eq. 6 then 3: SPH velocity gradient, tau = eta D, its divergence) plus f times the pair form (the same stress in one pass). The two-pass operator alone (f = 0, default) is blind to a velocity that alternates from one particle layer to the next, so sheared snow can slide in layer pairs and run fast; any f > 0 damps that mode (docs/physics.md#viscous-operator). The yield law reads the SPH velocity gradient either way.", "", lo=0.0, hi=1.0),
         # cap of the effective viscosity [Pa s]
         "max_viscosity": _pos("Cap of the effective viscosity eta_eff.", 1e4, "Pa s", hi=1e12),
         # how the viscous force is integrated in time

@@ -414,6 +414,30 @@ def viscous_change(v_star, u, inv_dt, given, a_out):
             a_out[i, k] = (u[i, k] - v_star[i, k]) * c
 
 
+class TwoPassOperator:
+    """The paper's viscous acceleration: the SPH velocity gradient (eq. 6), tau = eta D, and the
+    stress divergence (eq. 3).  Blind to a velocity that alternates from one particle layer to the
+    next (``viscosity_pair_monaghan2005`` says why and is the alternative)."""
+
+    def __init__(self, n, dtype, h):
+        self.gradv = np.zeros((n, 9), dtype=dtype)
+        self.tau = np.zeros((n, 6), dtype=dtype)
+
+    def bind(self, x):
+        pass
+
+    def acceleration(self, rho, eta, v, nbr_start, nbr, grad_w, out, gradv=None):
+        """out = div(eta D(v)) / rho [m/s^2]; gradv, if given, is the gradient of v already computed."""
+        if gradv is None:
+            velocity_gradient(v, nbr_start, nbr, grad_w, self.gradv)
+            gradv = self.gradv
+        viscous_stress(gradv, eta, self.tau)
+        stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, out)
+
+    def preconditioner(self, m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv):
+        block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv)
+
+
 class ImplicitViscosity:
     """Backward-Euler viscosity solve; buffers allocated once.
 
@@ -421,11 +445,13 @@ class ImplicitViscosity:
     velocity) with eta fixed, by preconditioned conjugate gradients.
     """
 
-    def __init__(self, n, dtype, tolerance, max_iterations):
+    def __init__(self, n, dtype, tolerance, max_iterations, operator=None):
         z3 = lambda: np.zeros((n, 3), dtype=dtype)  # noqa: E731
         self.r, self.z, self.p, self.ap, self.a_visc = z3(), z3(), z3(), z3(), z3()
-        self.gradv = np.zeros((n, 9), dtype=dtype)
-        self.tau = np.zeros((n, 6), dtype=dtype)
+        # the viscous acceleration: TwoPassOperator (the paper's) or viscosity_pair_monaghan2005.PairOperator
+        self.op = operator if operator is not None else TwoPassOperator(n, dtype, 1.0)
+        # the eta updates' velocity gradient (the two-pass operator's own buffer: it reuses the gradient)
+        self.gradv = self.op.gradv if isinstance(self.op, TwoPassOperator) else np.zeros((n, 9), dtype=dtype)
         self.pinv = np.zeros((n, 6), dtype=dtype)
         self.tol = float(tolerance)
         self.floor = (100.0 * float(np.finfo(dtype).eps)) ** 2
@@ -443,9 +469,7 @@ class ImplicitViscosity:
         ns = self._noslip
         if ns is not None:  # the held rows of u (not unknowns) carry the extended velocity P u
             ns.extend(u)
-        velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
-        viscous_stress(self.gradv, eta, self.tau)
-        stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
+        self.op.acceleration(rho, eta, u, nbr_start, nbr, grad_w, self.a_visc)
         if ns is not None:
             ns.gather(m, self.a_visc)
         operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, out)
@@ -467,7 +491,7 @@ class ImplicitViscosity:
         return rz, it
 
     def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, phase, a_prev=None, contact=None,
-              yield_law=None, eta_updates=0, held=None, noslip=None):
+              yield_law=None, eta_updates=0, held=None, noslip=None, x=None):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
         Rows with phase OBJECT keep u = v* (object particles; viscosity does not
@@ -501,6 +525,8 @@ class ImplicitViscosity:
         the end-of-step flow instead of lagged from the start of the step, which
         a large step needs for the yield stress to act as it does with small
         steps).  ``last_eta_updates`` counts the updates made.
+
+        x: the positions [m], shape (n, 3), for an operator that reads them (the pair form).
         """
         inv_dt = 1.0 / dt
         given = self._given
@@ -510,7 +536,8 @@ class ImplicitViscosity:
         self._noslip = noslip if held is not None else None
         self._use_ac = contact is not None
         self._ac = contact if contact is not None else self._no_ac
-        block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.pinv)
+        self.op.bind(x)
+        self.op.preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.pinv)
         u[:] = v_star
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
         rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z, self.p)
@@ -537,8 +564,7 @@ class ImplicitViscosity:
             velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
             yield_law.evaluate(self.gradv, phase, eta)
             self.last_eta_updates += 1
-            viscous_stress(self.gradv, eta, self.tau)
-            stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, self.a_visc)
+            self.op.acceleration(rho, eta, u, nbr_start, nbr, grad_w, self.a_visc, self.gradv)
             if self._noslip is not None:
                 self._noslip.gather(m, self.a_visc)
             operator_finish(m, u, self.a_visc, inv_dt, self._use_ac, self._ac, self.ap)

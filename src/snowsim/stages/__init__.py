@@ -118,7 +118,7 @@ def _explicit_viscosity(model, plan: Plan, bodies: bool):
 
 def _implicit_viscosity(model, plan: Plan, bodies: bool):
     law = _yield_law(model, bodies)
-    plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law, held=model.held)))
+    plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law, model.sph.h, held=model.held)))
     return [ViscosityFromVelocity(law)]
 
 
