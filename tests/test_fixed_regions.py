@@ -35,7 +35,7 @@ THETA = math.radians(30.0)
 L, D, NW = 0.4, 12 * S, 3  # length, slab depth, held floor layers
 
 
-def _film(duration=0.3, consistency=MU, integration="implicit", yield_stress=0.0):
+def _film(duration=0.3, consistency=MU, integration="implicit", yield_stress=0.0, **visc):
     gs = G * math.sin(THETA)
     return scene({
         "simulation": {"duration": duration, "fps": 20, "gravity": [gs, 0.0, -G * math.cos(THETA)]},
@@ -43,7 +43,7 @@ def _film(duration=0.3, consistency=MU, integration="implicit", yield_stress=0.0
                    "wall": {"friction": 0.0, "tangential_damping_ratio": 0.0}},
         "snow": {"density": RHO, "spacing": S,
                  "viscosity": {"yield_stress": yield_stress, "flow_index": 1.0, "consistency": consistency,
-                               "integration": integration}},
+                               "integration": integration, **visc}},
         "heat": {"enabled": False}, "sintering": {"enabled": False},
         "regions": [{"shape": "box", "min": [0.0, 0.0, 0.0], "max": [L, D, H]},
                     {"shape": "box", "min": [-0.1, 0.0, -NW * S], "max": [L + 0.2, D, 0.0], "fixed": True}],
@@ -116,3 +116,61 @@ def test_fixed_regions_are_checked():
         scene({**base, "simulation": {"pressure_solver": "implicit"}})
     with pytest.raises(snowsim.scene.SceneError, match=r"regions\[0\]\.fixed.*nothing would move"):
         scene({"regions": [{**base["regions"][1]}]})
+
+
+# A Bingham layer on the slope: tau(z) = rho g sin(theta) (H - z) is exact in the steady state whatever
+# the law (force balance), so the layer yields below z_y = H - h_c with the critical thickness
+# h_c = tau_0 / (rho g sin(theta)), the plug above it runs at u_p = rho g sin(theta) (H - h_c)^2 / (2 mu),
+# and a layer thinner than h_c (tau_0 > rho g sin(theta) H) stands.  The scene's regularised law
+# (Papanastasiou m = 100 s, eta <= 1e4 Pa s) still creeps there, at the speed its own 1-D closed form
+# gives: u(H) = int_0^H gamma(tau(z)) dz with eta(gamma) gamma = tau solved for gamma.
+GS = RHO * G * math.sin(THETA)
+
+
+def _regularised_creep(tau0, m=100.0, eta_max=1e4, z_top=H - S):
+    """u(z_top) of the regularised law's steady film (quadrature of its shear rate) [m/s]."""
+    z = np.linspace(0.0, z_top, 2001)
+    tau = GS * (H - z)
+    lo, hi = np.full_like(z, 1e-12), np.full_like(z, 1e3)
+    for _ in range(200):  # bisection in log gamma: eta(gamma) gamma is increasing
+        g = np.sqrt(lo * hi)
+        eta = np.minimum(MU + tau0 * (1.0 - np.exp(-m * g)) / g, eta_max)
+        over = eta * g > tau
+        hi, lo = np.where(over, g, hi), np.where(over, lo, g)
+    g = np.sqrt(lo * hi)
+    return float(np.sum(0.5 * (g[1:] + g[:-1]) * np.diff(z)))
+
+
+def _bingham_film_surface_speed(fraction, duration):
+    """Surface speed (the top two layers of the window) of the film with tau_0 = fraction * rho g sin H,
+    the corrected and hourglass-controlled viscous operator (docs/physics.md#viscous-operator)."""
+    sim = snowsim.Simulation(_film(duration=duration, yield_stress=fraction * GS * H, gradient_correction=True,
+                                   hourglass_control=1.0))
+    sim.advance(duration)
+    st = sim.state
+    sel = _window(st)
+    z = st.x[:, 2]
+    return float(st.v[sel & (z > z[sel].max() - 2 * S), 0].mean())
+
+
+def test_a_bingham_layer_on_a_slope_flows_as_a_plug_over_its_critical_thickness():
+    # tau_0 = rho g sin(theta) H / 2: the plug is the top half (h_c = H/2)
+    u_s = _bingham_film_surface_speed(0.5, 0.25)
+    h_c = 0.5 * H
+    assert u_s == pytest.approx(GS * (H - h_c) ** 2 / (2 * MU), rel=0.05)  # measured -1.5 % (-0.1 % at 0.4 s)
+    # the critical thickness that speed says (the closed form solved for h_c)
+    assert H - math.sqrt(2 * MU * u_s / GS) == pytest.approx(h_c, rel=0.10)  # measured +0.8 %
+
+
+@pytest.mark.slow
+def test_a_bingham_layer_stands_below_its_critical_thickness_and_flows_above():
+    # 10 % either side of the critical thickness (h_c = H / 0.9 and H / 1.1 for the layer's H)
+    above = _bingham_film_surface_speed(0.9, 0.3)  # h_c = 0.9 H: the bottom 10 % (one spacing) yields
+    below = _bingham_film_surface_speed(1.1, 0.3)  # h_c = 1.1 H: nothing yields
+    # below: no faster than the regularised law creeps (measured 0.39 mm/s against 0.37 mm/s)
+    assert below < 1.2 * _regularised_creep(1.1 * GS * H)
+    # above: it flows, and the critical thickness its speed says is within 10 % (measured 0.78 mm/s against
+    # 1.23 mm/s of the unregularised plug and 1.67 mm/s of the regularised law: the sheared layer is one
+    # spacing, half the kernel, so the speed is not resolved, but h_c = H - sqrt(2 mu u / (rho g sin)) is)
+    assert above > 1.5 * below
+    assert H - math.sqrt(2 * MU * above / GS) == pytest.approx(0.9 * H, rel=0.10)  # measured +2.2 %

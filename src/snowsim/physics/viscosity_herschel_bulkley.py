@@ -43,6 +43,8 @@ import numpy as np
 from numba import njit, prange
 
 from . import FASTMATH
+from . import kernel_correction_bonet1999 as kc
+from . import viscosity_hourglass_ganzenmuller2015 as hg
 from .integrator_symplectic_euler import dirichlet_rows, zero_rows
 from .sym3 import store6, sym3_apply, sym3_inverse
 
@@ -416,26 +418,65 @@ def viscous_change(v_star, u, inv_dt, given, a_out):
 
 class TwoPassOperator:
     """The paper's viscous acceleration: the SPH velocity gradient (eq. 6), tau = eta D, and the
-    stress divergence (eq. 3).  Blind to a velocity that alternates from one particle layer to the
-    next (``viscosity_pair_monaghan2005`` says why and is the alternative)."""
+    stress divergence (eq. 3); with ``corrected`` the gradient and its adjoint divergence use the
+    kernel-gradient correction (``kernel_correction_bonet1999``).  Alone it is blind to a velocity
+    that alternates from one particle layer to the next; ``hourglass`` > 0 adds the control that
+    damps it (``viscosity_hourglass_ganzenmuller2015``).  ``bind`` is called once per step, before
+    any other method."""
 
-    def __init__(self, n, dtype, h):
+    def __init__(self, n, dtype, h, corrected=False, hourglass=0.0):
         self.gradv = np.zeros((n, 9), dtype=dtype)
         self.tau = np.zeros((n, 6), dtype=dtype)
+        self.corrected = corrected
+        if corrected:
+            self.minv = np.zeros((n, 9), dtype=dtype)
+            self.pt = np.zeros((n, 9), dtype=dtype)
+        self.beta = float(hourglass)  # strength of the hourglass control (hg.hourglass_stress), 0: none
+        self.eps2 = hg.EPS2_OF_H2 * h * h
+        self.a_hg = np.zeros((n, 3) if self.beta > 0.0 else (1, 3), dtype=dtype)
+        self._x = np.zeros((1, 3), dtype=dtype)
+        self._held = np.zeros(n, dtype=np.int8)
 
-    def bind(self, x):
-        pass
+    def bind(self, x, nbr_start, nbr, grad_w, held=None):
+        """This step's positions, neighbour pairs (the correction matrices) and held particles (int8,
+        ``stages.hold``; None: none)."""
+        self._x = x
+        if held is not None:
+            self._held = held
+        elif self._held.shape[0] != x.shape[0] or self._held.any():
+            self._held = np.zeros(x.shape[0], dtype=np.int8)
+        if self.corrected:
+            kc.correction_matrices(x, nbr_start, nbr, grad_w, self.minv)
+
+    def gradient(self, v, nbr_start, nbr, grad_w, out):
+        """out = the velocity gradient the stress and the yield law read [1/s], (n, 9)."""
+        velocity_gradient(v, nbr_start, nbr, grad_w, out)
+        if self.corrected:
+            kc.correct_gradient(out, self.minv)
 
     def acceleration(self, rho, eta, v, nbr_start, nbr, grad_w, out, gradv=None):
-        """out = div(eta D(v)) / rho [m/s^2]; gradv, if given, is the gradient of v already computed."""
+        """out = div(eta D(v)) / rho [m/s^2]; gradv, if given, is ``gradient(v)`` already computed."""
         if gradv is None:
-            velocity_gradient(v, nbr_start, nbr, grad_w, self.gradv)
+            self.gradient(v, nbr_start, nbr, grad_w, self.gradv)
             gradv = self.gradv
         viscous_stress(gradv, eta, self.tau)
-        stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, out)
+        if self.beta > 0.0:
+            hg.hourglass_stress(self._x, rho, eta, v, gradv, self._held, nbr_start, nbr, grad_w, self.eps2,
+                                   self.beta, self.tau, self.a_hg)
+        if self.corrected:
+            kc.corrected_stress(self.tau, self.minv, self.pt)
+            kc.tensor_divergence_acceleration(rho, self.pt, nbr_start, nbr, grad_w, out)
+        else:
+            stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, out)
+        if self.beta > 0.0:
+            hg.add_into(out, self.a_hg)
 
     def preconditioner(self, m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv):
-        block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv)
+        if self.beta > 0.0:  # the hourglass term's direct pair part is the pair form's block
+            hg.block_preconditioner(self._x, m, rho, eta, nbr_start, nbr, grad_w, self.eps2, self.beta, dt, use_ac,
+                                    ac, pinv)
+        else:
+            block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv)
 
 
 class ImplicitViscosity:
@@ -448,10 +489,10 @@ class ImplicitViscosity:
     def __init__(self, n, dtype, tolerance, max_iterations, operator=None):
         z3 = lambda: np.zeros((n, 3), dtype=dtype)  # noqa: E731
         self.r, self.z, self.p, self.ap, self.a_visc = z3(), z3(), z3(), z3(), z3()
-        # the viscous acceleration: TwoPassOperator (the paper's) or viscosity_pair_monaghan2005.PairOperator
+        # the viscous acceleration (TwoPassOperator), bound to the step by its owner
         self.op = operator if operator is not None else TwoPassOperator(n, dtype, 1.0)
         # the eta updates' velocity gradient (the two-pass operator's own buffer: it reuses the gradient)
-        self.gradv = self.op.gradv if isinstance(self.op, TwoPassOperator) else np.zeros((n, 9), dtype=dtype)
+        self.gradv = self.op.gradv
         self.pinv = np.zeros((n, 6), dtype=dtype)
         self.tol = float(tolerance)
         self.floor = (100.0 * float(np.finfo(dtype).eps)) ** 2
@@ -491,7 +532,7 @@ class ImplicitViscosity:
         return rz, it
 
     def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, phase, a_prev=None, contact=None,
-              yield_law=None, eta_updates=0, held=None, noslip=None, x=None):
+              yield_law=None, eta_updates=0, held=None, noslip=None):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
         Rows with phase OBJECT keep u = v* (object particles; viscosity does not
@@ -526,7 +567,8 @@ class ImplicitViscosity:
         a large step needs for the yield stress to act as it does with small
         steps).  ``last_eta_updates`` counts the updates made.
 
-        x: the positions [m], shape (n, 3), for an operator that reads them (the pair form).
+        The operator (``TwoPassOperator``) must be bound to this step's positions and pairs (its
+        ``bind``) before the solve.
         """
         inv_dt = 1.0 / dt
         given = self._given
@@ -536,7 +578,6 @@ class ImplicitViscosity:
         self._noslip = noslip if held is not None else None
         self._use_ac = contact is not None
         self._ac = contact if contact is not None else self._no_ac
-        self.op.bind(x)
         self.op.preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.pinv)
         u[:] = v_star
         self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
@@ -561,7 +602,7 @@ class ImplicitViscosity:
         for _ in range(eta_updates if yield_law is not None else 0):
             if self._noslip is not None:
                 self._noslip.extend(u)
-            velocity_gradient(u, nbr_start, nbr, grad_w, self.gradv)
+            self.op.gradient(u, nbr_start, nbr, grad_w, self.gradv)
             yield_law.evaluate(self.gradv, phase, eta)
             self.last_eta_updates += 1
             self.op.acceleration(rho, eta, u, nbr_start, nbr, grad_w, self.a_visc, self.gradv)

@@ -41,7 +41,7 @@ from .pressure import (
 )
 from .sintering import Sintering
 from .sph import CellSort, PairGradients
-from .viscosity import ExplicitViscosity, ImplicitViscositySolve, ViscosityFromVelocity, YieldLaw
+from .viscosity import ExplicitViscosity, ImplicitViscositySolve, ViscosityFromVelocity, ViscousOperator, YieldLaw
 
 __all__ = ["ContactLinearisation", "SimulationError", "Stage", "StepData", "StepStats", "TimeStep", "build",
            "CONTACT_SOLVERS", "HEAT_MODELS", "IMPLICIT_PRESSURE_FORCES", "PRESSURE_FORCES", "PRESSURE_SOLVERS",
@@ -113,13 +113,14 @@ def _yield_law(model, bodies: bool) -> YieldLaw:
 
 
 def _explicit_viscosity(model, plan: Plan, bodies: bool):
-    return [ExplicitViscosity(model.sph, model.viscosity, bodies, _yield_law(model, bodies))]
+    op = ViscousOperator(model.sph, model.viscosity)
+    return [op, ExplicitViscosity(model.sph, model.viscosity, _yield_law(model, bodies), op)]
 
 
 def _implicit_viscosity(model, plan: Plan, bodies: bool):
-    law = _yield_law(model, bodies)
-    plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law, model.sph.h, held=model.held)))
-    return [ViscosityFromVelocity(law)]
+    law, op = _yield_law(model, bodies), ViscousOperator(model.sph, model.viscosity)
+    plan.solves.append(("viscosity", ImplicitViscositySolve(model.viscosity, law, op, held=model.held)))
+    return [op, ViscosityFromVelocity(law, op)]
 
 
 VISCOSITY_INTEGRATIONS = {False: _explicit_viscosity, True: _implicit_viscosity}

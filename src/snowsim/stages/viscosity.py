@@ -17,17 +17,34 @@ import numpy as np
 
 from ..physics import integrator_symplectic_euler as integ
 from ..physics import viscosity_herschel_bulkley as hb
-from ..physics import viscosity_pair_monaghan2005 as vpair
 from ..state import FieldSpec
 from .base import Stage, StepData
 from .sph import SPHParams
 
 
 def viscous_operator(params: ViscosityParams, n: int, real, h: float):
-    """The viscous acceleration's operator: the paper's two-pass form, blended with the pair form
-    (``physics.viscosity_pair_monaghan2005``) when ``snow.viscosity.pair_fraction`` > 0."""
-    two = hb.TwoPassOperator(n, real, h)
-    return two if params.pair_fraction == 0.0 else vpair.BlendedOperator(n, real, h, params.pair_fraction, two)
+    """The viscous acceleration's operator: the paper's two-pass form, kernel-gradient corrected with
+    ``snow.viscosity.gradient_correction`` and with the hourglass control of
+    ``snow.viscosity.hourglass_control`` (``physics.viscosity_hourglass_ganzenmuller2015``)."""
+    return hb.TwoPassOperator(n, real, h, params.corrected, params.hourglass)
+
+
+class ViscousOperator(Stage):
+    """Owns the viscous operator (``viscous_operator``) that the viscosity stages share, and binds it to
+    this step's positions, pairs and held particles (the correction builds its matrices, the hourglass
+    control reads x)."""
+
+    name = "viscous_operator"
+
+    def __init__(self, sph: SPHParams, params: ViscosityParams):
+        self.sph, self.p = sph, params
+        self.op = None
+
+    def allocate(self, n, real):
+        self.op = viscous_operator(self.p, n, real, self.sph.h)
+
+    def apply(self, state, step: StepData):
+        self.op.bind(state.x, step.nbr_start, step.nbr, step.grad_v, state.held if step.noslip is not None else None)
 
 
 @dataclass(frozen=True)
@@ -40,8 +57,8 @@ class ViscosityParams:
     CG solve; warm_start: start it from the last step's viscous change; eta_updates: most eta
     updates per solve (``schema``: -1 is resolved by the scene loader); viscous_factor:
     explicit step bound, of h^2 rho / eta; averaged: the yield law reads the kernel-averaged
-    velocity gradient (``snow.viscosity.shear_rate = "kernel_average"``); pair_fraction: the share of
-    the pair form in the viscous force (``viscous_operator``).
+    velocity gradient (``snow.viscosity.shear_rate = "kernel_average"``); corrected: the
+    kernel-gradient correction; hourglass: the strength of the hourglass control (``viscous_operator``).
     """
 
     law: object
@@ -58,7 +75,8 @@ class ViscosityParams:
     eta_updates: int
     viscous_factor: float
     averaged: bool
-    pair_fraction: float
+    corrected: bool
+    hourglass: float
 
     @classmethod
     def from_config(cls, c: dict) -> ViscosityParams:
@@ -68,7 +86,8 @@ class ViscosityParams:
                    enabled=v["consistency"] > 0 or v["yield_stress"] > 0, implicit=v["integration"] == "implicit",
                    tolerance=v["tolerance"], max_iterations=v["max_iterations"], warm_start=v["warm_start"],
                    eta_updates=v["eta_updates"], viscous_factor=c["simulation"]["viscous_factor"],
-                   averaged=v["shear_rate"] == "kernel_average", pair_fraction=v["pair_fraction"])
+                   averaged=v["shear_rate"] == "kernel_average", corrected=v["gradient_correction"],
+                   hourglass=v["hourglass_control"])
 
 
 class YieldLaw:
@@ -128,23 +147,21 @@ class ExplicitViscosity(Stage):
 
     name = "viscosity"
 
-    def __init__(self, sph: SPHParams, params: ViscosityParams, has_bodies: bool, law: YieldLaw | None = None):
-        self.sph, self.p = sph, params
-        self.law = law if law is not None else YieldLaw(params, has_bodies, sph.h)
+    def __init__(self, sph: SPHParams, params: ViscosityParams, law: YieldLaw, operator: ViscousOperator):
+        self.sph, self.p, self.law, self.operator = sph, params, law, operator
 
     def allocate(self, n, real):
         self._gradv = np.zeros((n, 9), dtype=real)
         self._a_visc = np.zeros((n, 3), dtype=real)
         self._v_ext = np.zeros((n, 3), dtype=real)
-        self._op = viscous_operator(self.p, n, real, self.sph.h)
 
     def apply(self, state, step: StepData):
+        op = self.operator.op
         v = _extended(state.v, step.noslip, self._v_ext)
-        hb.velocity_gradient(v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
+        op.gradient(v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
         self.law.bind(state, step)
         self.law.evaluate(self._gradv, state.phase, state.eta)
-        self._op.bind(state.x)
-        self._op.acceleration(state.rho, state.eta, v, step.nbr_start, step.nbr, step.grad_v, self._a_visc, self._gradv)
+        op.acceleration(state.rho, state.eta, v, step.nbr_start, step.nbr, step.grad_v, self._a_visc, self._gradv)
         if step.noslip is not None:
             step.noslip.gather(state.m, self._a_visc)
         integ.add_into(state.acc, self._a_visc)
@@ -159,8 +176,8 @@ class ViscosityFromVelocity(Stage):
 
     name = "eta"
 
-    def __init__(self, law: YieldLaw):
-        self.law = law
+    def __init__(self, law: YieldLaw, operator: ViscousOperator):
+        self.law, self.operator = law, operator
 
     def allocate(self, n, real):
         self._gradv = np.zeros((n, 9), dtype=real)
@@ -171,7 +188,7 @@ class ViscosityFromVelocity(Stage):
         if state.eta_of_v:
             return
         v = _extended(state.v, step.noslip, self._v_ext)
-        hb.velocity_gradient(v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
+        self.operator.op.gradient(v, step.nbr_start, step.nbr, step.grad_v, self._gradv)
         self.law.evaluate(self._gradv, state.phase, state.eta)
 
 
@@ -181,9 +198,9 @@ class ImplicitViscositySolve(Stage):
 
     name = "implicit_viscosity"
 
-    def __init__(self, params: ViscosityParams, law: YieldLaw, h: float, held: bool = False):
+    def __init__(self, params: ViscosityParams, law: YieldLaw, operator: ViscousOperator, held: bool = False):
         self.p, self.law, self.held = params, law, held  # held: held particles are given rows (stages.hold)
-        self.h = h
+        self.operator = operator
         carried = params.eta_updates > 0
         self.fields = ((FieldSpec("eta", 0, "real", "Pa s", "effective viscosity (carried: that of v)", True),)
                        if carried else ())
@@ -192,15 +209,14 @@ class ImplicitViscositySolve(Stage):
                                       "solve (its warm start)", True),)
 
     def allocate(self, n, real):
-        self.solver = hb.ImplicitViscosity(n, real, self.p.tolerance, self.p.max_iterations,
-                                           viscous_operator(self.p, n, real, self.h))
+        self.solver = hb.ImplicitViscosity(n, real, self.p.tolerance, self.p.max_iterations, self.operator.op)
 
     def apply(self, state, step: StepData):
         p, solver = self.p, self.solver
         it = solver.solve(state.m, state.rho, state.eta, step.nbr_start, step.nbr, step.grad_v, step.dt, step.v_star,
                           state.v, state.phase, state.a_visc if p.warm_start else None,
                           step.contacts.amat if step.contacts is not None else None, self.law, p.eta_updates,
-                          state.held if self.held else None, step.noslip, state.x)
+                          state.held if self.held else None, step.noslip)
         state.eta_of_v = solver.last_eta_updates > 0
         s = step.stats
         s.eta_updates += solver.last_eta_updates

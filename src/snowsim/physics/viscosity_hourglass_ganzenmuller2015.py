@@ -1,0 +1,171 @@
+"""Hourglass control of the two-pass viscous operator (after Ganzenmüller 2015, Comput. Struct. 150),
+with the central pair form of Monaghan (2005, Rep. Prog. Phys. 68, eq. 6.19-6.21).
+
+The paper's viscous force is two SPH passes: the velocity gradient (eq. 6) and
+the divergence of the stress built from it (eq. 3, ``viscosity_herschel_bulkley``).
+That operator has a null mode: a velocity that alternates from one particle
+layer to the next (a 2-spacing zigzag) has a zero SPH gradient on the lattice,
+so it carries no stress and nothing damps it (measured at h = 2 spacings: the
+two-pass response to it is 2e-7 of the grid Laplacian's).  Sheared snow feeds
+that mode: in a channel the layers slide in pairs and the flow runs at twice its
+speed (tests/test_viscous_operator.py, docs/physics.md#viscous-operator).
+
+Monaghan's pair form damps it: central pair forces with the stiffness
+
+    k_ij = 5 V_i V_j (eta_i + eta_j) |W'(r)| / (r (r^2 + eps^2)),   eps^2 = 0.01 h^2
+
+(its continuum limit for a constant eta is ``(eta/rho)(lap v + 2 grad div v)``;
+5 is Monaghan's ``xi / 2 = d + 2`` in 3-D).  Used alone it reads a lattice shear
+at 0.65 of the continuum (its nearest neighbours see no normal strain in a
+shear).  Hourglass control applies it only to what the gradient does not explain:
+per pair the normal relative velocity less the gradients' prediction,
+
+    q_ij = v_ij . x_ij - x_ij . (G_i + G_j) x_ij / 2,      v_ij = v_i - v_j,  x_ij = x_i - x_j,
+
+which is 0 for any field G represents exactly (linear, and quadratic on a
+symmetric neighbourhood), with the dissipation ``Phi = (beta/4) sum_ij k_ij q_ij^2``.
+The force ``-dPhi/dv`` damps the zigzag at 0.65 beta of a grid Laplacian and
+leaves the smooth flow alone (with the kernel-gradient correction,
+``kernel_correction_bonet1999``, the lattice reads a Poiseuille profile at 0.997
+against 1.000 without the control).  As a sum of squares it is symmetric
+positive semi-definite, so the implicit solve keeps its conjugate gradients, and
+it conserves linear momentum.
+
+grad_w: ``V_j grad W_ij`` per neighbour pair, snow-object pairs zeroed
+(``sph_kernels_mueller2003.pair_gradients(..., split=True)``), as the two-pass
+operator reads it.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from . import FASTMATH
+from .sym3 import store6, sym3_inverse
+
+XI_HALF = 5.0
+"""Monaghan's xi / 2 = d + 2 in three dimensions: the pair form's factor for div(2 eta D)."""
+
+EPS2_OF_H2 = 0.01
+"""eps^2 / h^2 in the pair form's denominator (keeps it finite for particles that nearly touch)."""
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def block_preconditioner(x, m, rho, eta, nbr_start, nbr, grad_w, eps2, beta, dt, use_ac, ac, pinv):
+    """pinv[i] = B_i^-1 (xx, xy, xz, yy, yz, zz) [s/kg], B_i the approximate 3x3 diagonal block of the
+    implicit operator with hourglass control of strength beta::
+
+        B_i = (m_i/dt) C_i + V_i^2 sum_j (eta_i + eta_j) V_j (|g|^2 I + g g^T) / 2
+                           - beta 5 V_i sum_j (eta_i + eta_j) (x_ij (x) g_ij) / (r^2 + eps^2)
+
+    with g_ij = grad W_ij: the two-pass block (``viscosity_herschel_bulkley.block_preconditioner``) and
+    the direct pair part of the control (its part through the gradient left out; x_ij (x) grad W_ij
+    is symmetric negative semi-definite: grad W_ij = W'(r) x_ij / r, W' <= 0; C_i = I, or the contact
+    matrix ac[i] with ``use_ac``)."""
+    for i in prange(m.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        b0, b1, b2, b3, b4, b5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        vi = m[i] / rho[i]
+        f_two = 0.5 * vi * vi
+        f_pair = -beta * XI_HALF * vi
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            e = eta[i] + eta[j]
+            gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]  # V_j grad W_ij
+            c2 = f_two * e * rho[j] / m[j]
+            g2 = gx * gx + gy * gy + gz * gz
+            cp = f_pair * e / (dx * dx + dy * dy + dz * dz + eps2)
+            b0 += c2 * (g2 + gx * gx) + cp * dx * gx
+            b1 += c2 * gx * gy + cp * dx * gy
+            b2 += c2 * gx * gz + cp * dx * gz
+            b3 += c2 * (g2 + gy * gy) + cp * dy * gy
+            b4 += c2 * gy * gz + cp * dy * gz
+            b5 += c2 * (g2 + gz * gz) + cp * dz * gz
+        md = m[i] / dt
+        if use_ac:
+            a0, a1, a2 = md * ac[i, 0], md * ac[i, 1], md * ac[i, 2]
+            a3, a4, a5 = md * ac[i, 3], md * ac[i, 4], md * ac[i, 5]
+        else:
+            a0, a1, a2, a3, a4, a5 = md, 0.0, 0.0, md, 0.0, md
+        store6(pinv, i, sym3_inverse(a0 + b0, a1 + b1, a2 + b2, a3 + b3, a4 + b4, a5 + b5))
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def hourglass_stress(x, rho, eta, v, gradv, held, nbr_start, nbr, grad_w, eps2, beta, tau, a_out):
+    """The pair form applied to what the velocity gradient does not explain (hourglass control):
+    the zigzag damping of the two-pass operator without its lattice bias.
+
+    Per pair, the normal relative velocity less its part that the gradients predict::
+
+        q_ij = v_ij . x_ij - x_ij . (G_i + G_j) x_ij / 2     (0 for any field the gradient G
+                                                                 represents exactly, linear or quadratic)
+
+    and the dissipation ``Phi = (beta/4) sum_ij k_ij q_ij^2`` with the pair form's stiffness
+    ``k_ij = 5 V_i V_j (eta_i + eta_j) |W'| / (r (r^2 + eps^2))``.  Its force ``-dPhi/dv`` is a direct
+    pair part, written here (a_out [m/s^2]), and a part through G: the stress divergence (the
+    gradient's negative adjoint, plain or corrected) of ``-1/2 sum_j beta k_ij q_ij x_ij (x) x_ij / V_i
+    = +1/2 sum_j c_ij x_ij (x) grad_w_ij``, which is added here to tau (in place, (n, 6)), with
+    ``c_ij = 5 beta (eta_i + eta_j) q_ij / (r^2 + eps^2)``.  The operator stays symmetric positive
+    semi-definite (a sum of squares).
+    gradv: the velocity gradient (row-major 3x3 as 9) the stress was built from.  held (int8, 1: a
+    held particle, ``stages.hold``): a pair with a held particle predicts from the free one's gradient
+    alone (a held particle's own, one-sided against the deeper held layers, would grip the flow).
+    """
+    zero = np.zeros(1, dtype=v.dtype)[0]
+    for i in prange(x.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        ux, uy, uz = v[i, 0], v[i, 1], v[i, 2]
+        ei = eta[i]
+        fx = zero
+        fy = zero
+        fz = zero
+        t0 = t1 = t2 = t3 = t4 = t5 = zero
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            # x . (w_i G_i + w_j G_j) x with G row-major; w = 1, 1 (or 2, 0 next to a held particle)
+            hi, hj = held[i] != 0, held[j] != 0
+            wi = 1.0 + (hj and not hi) - (hi and not hj)
+            wj = 2.0 - wi
+            gxx = wi * gradv[i, 0] + wj * gradv[j, 0]
+            gxy = wi * (gradv[i, 1] + gradv[i, 3]) + wj * (gradv[j, 1] + gradv[j, 3])
+            gxz = wi * (gradv[i, 2] + gradv[i, 6]) + wj * (gradv[j, 2] + gradv[j, 6])
+            gyy = wi * gradv[i, 4] + wj * gradv[j, 4]
+            gyz = wi * (gradv[i, 5] + gradv[i, 7]) + wj * (gradv[j, 5] + gradv[j, 7])
+            gzz = wi * gradv[i, 8] + wj * gradv[j, 8]
+            xgx = dx * (gxx * dx + gxy * dy + gxz * dz) + dy * (gyy * dy + gyz * dz) + dz * gzz * dz
+            q = (ux - v[j, 0]) * dx + (uy - v[j, 1]) * dy + (uz - v[j, 2]) * dz - 0.5 * xgx
+            c = beta * XI_HALF * (ei + eta[j]) * q / (dx * dx + dy * dy + dz * dz + eps2)
+            gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]
+            fx += c * gx
+            fy += c * gy
+            fz += c * gz
+            t0 += c * dx * gx
+            t1 += c * dy * gy
+            t2 += c * dz * gz
+            t3 += c * dx * gy
+            t4 += c * dx * gz
+            t5 += c * dy * gz
+        s = 1.0 / rho[i]
+        a_out[i, 0] = s * fx
+        a_out[i, 1] = s * fy
+        a_out[i, 2] = s * fz
+        tau[i, 0] += 0.5 * t0
+        tau[i, 1] += 0.5 * t1
+        tau[i, 2] += 0.5 * t2
+        tau[i, 3] += 0.5 * t3
+        tau[i, 4] += 0.5 * t4
+        tau[i, 5] += 0.5 * t5
+
+
+@njit(parallel=True, cache=True)
+def add_into(out, a):
+    """out += a, (n, 3)."""
+    for i in prange(out.shape[0]):
+        out[i, 0] += a[i, 0]
+        out[i, 1] += a[i, 1]
+        out[i, 2] += a[i, 2]
