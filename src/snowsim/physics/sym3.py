@@ -40,3 +40,12 @@ def store6(s, i, e):
     s[i, 3] = e[3]
     s[i, 4] = e[4]
     s[i, 5] = e[5]
+
+
+@njit(inline="always", cache=True)
+def scaled_or_identity(ac, i, md, use_ac):
+    """md C_i as (xx, xy, xz, yy, yz, zz): C_i the symmetric matrix ac[i] with ``use_ac``, else I (the mass
+    term m_i/dt C_i of the implicit viscosity's diagonal blocks)."""
+    if use_ac:
+        return md * ac[i, 0], md * ac[i, 1], md * ac[i, 2], md * ac[i, 3], md * ac[i, 4], md * ac[i, 5]
+    return md, 0.0 * md, 0.0 * md, md, 0.0 * md, md

@@ -46,7 +46,7 @@ from . import FASTMATH
 from . import kernel_correction_bonet1999 as kc
 from . import viscosity_hourglass_ganzenmuller2015 as hg
 from .integrator_symplectic_euler import dirichlet_rows, zero_rows
-from .sym3 import store6, sym3_apply, sym3_inverse
+from .sym3 import scaled_or_identity, store6, sym3_apply, sym3_inverse
 
 GAMMA_FLOOR = 1e-12
 """Shear rates below this [1/s] are treated as this (avoids 0/0)."""
@@ -279,12 +279,7 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
             b5 += c * (g2 + gz * gz)
         vi = m[i] / rho[i]
         f = 0.5 * vi * vi
-        md = m[i] / dt
-        if use_ac:
-            a0, a1, a2 = md * ac[i, 0], md * ac[i, 1], md * ac[i, 2]
-            a3, a4, a5 = md * ac[i, 3], md * ac[i, 4], md * ac[i, 5]
-        else:
-            a0, a1, a2, a3, a4, a5 = md, 0.0, 0.0, md, 0.0, md
+        a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, m[i] / dt, use_ac)
         a0 += f * b0
         a1 += f * b1
         a2 += f * b2

@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import FASTMATH
-from .sym3 import store6, sym3_inverse
+from .sym3 import scaled_or_identity, store6, sym3_inverse
 
 XI_HALF = 5.0
 """Monaghan's xi / 2 = d + 2 in three dimensions: the pair form's factor for div(2 eta D)."""
@@ -83,12 +83,7 @@ def block_preconditioner(x, m, rho, eta, nbr_start, nbr, grad_w, eps2, beta, dt,
             b3 += c2 * (g2 + gy * gy) + cp * dy * gy
             b4 += c2 * gy * gz + cp * dy * gz
             b5 += c2 * (g2 + gz * gz) + cp * dz * gz
-        md = m[i] / dt
-        if use_ac:
-            a0, a1, a2 = md * ac[i, 0], md * ac[i, 1], md * ac[i, 2]
-            a3, a4, a5 = md * ac[i, 3], md * ac[i, 4], md * ac[i, 5]
-        else:
-            a0, a1, a2, a3, a4, a5 = md, 0.0, 0.0, md, 0.0, md
+        a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, m[i] / dt, use_ac)
         store6(pinv, i, sym3_inverse(a0 + b0, a1 + b1, a2 + b2, a3 + b3, a4 + b4, a5 + b5))
 
 
