@@ -157,9 +157,9 @@ def test_a_bingham_layer_on_a_slope_flows_as_a_plug_over_its_critical_thickness(
     # tau_0 = rho g sin(theta) H / 2: the plug is the top half (h_c = H/2)
     u_s = _bingham_film_surface_speed(0.5, 0.25)
     h_c = 0.5 * H
-    assert u_s == pytest.approx(GS * (H - h_c) ** 2 / (2 * MU), rel=0.05)  # measured -1.5 % (-0.1 % at 0.4 s)
+    assert u_s == pytest.approx(GS * (H - h_c) ** 2 / (2 * MU), rel=0.05)  # measured -0.9 % (-0.8 % at 0.4 s)
     # the critical thickness that speed says (the closed form solved for h_c)
-    assert H - math.sqrt(2 * MU * u_s / GS) == pytest.approx(h_c, rel=0.10)  # measured +0.8 %
+    assert H - math.sqrt(2 * MU * u_s / GS) == pytest.approx(h_c, rel=0.10)  # measured +0.5 %
 
 
 @pytest.mark.slow
@@ -169,8 +169,8 @@ def test_a_bingham_layer_stands_below_its_critical_thickness_and_flows_above():
     below = _bingham_film_surface_speed(1.1, 0.3)  # h_c = 1.1 H: nothing yields
     # below: no faster than the regularised law creeps (measured 0.39 mm/s against 0.37 mm/s)
     assert below < 1.2 * _regularised_creep(1.1 * GS * H)
-    # above: it flows, and the critical thickness its speed says is within 10 % (measured 0.78 mm/s against
+    # above: it flows, and the critical thickness its speed says is within 10 % (measured 0.91 mm/s against
     # 1.23 mm/s of the unregularised plug and 1.67 mm/s of the regularised law: the sheared layer is one
     # spacing, half the kernel, so the speed is not resolved, but h_c = H - sqrt(2 mu u / (rho g sin)) is)
     assert above > 1.5 * below
-    assert H - math.sqrt(2 * MU * above / GS) == pytest.approx(0.9 * H, rel=0.10)  # measured +2.2 %
+    assert H - math.sqrt(2 * MU * above / GS) == pytest.approx(0.9 * H, rel=0.10)  # measured +1.5 %

@@ -23,7 +23,7 @@ RHO, S, MU = 400.0, 0.01, 20.0
 LO, HI = 0.07, 0.23  # the block: 16 layers each way
 
 
-def _block(mu=MU, integration="explicit", jitter=0.0, **visc):
+def _block(mu=MU, integration="implicit", jitter=0.0, **visc):
     """A free 16 x 16 x 16 block in the air (no floor contact), Newtonian."""
     return scene({
         "simulation": {"duration": 0.1, "gravity": [0.0, 0.0, 0.0]},
@@ -37,19 +37,21 @@ def _block(mu=MU, integration="explicit", jitter=0.0, **visc):
 
 
 def _viscous_acceleration(velocity, jitter=0.0, **visc):
-    """The viscous acceleration of the velocity field velocity(x) (the same positions with mu and
-    with mu = 0: the difference), the velocity, the interior particles (more than 2 h from the
-    surface: the two-pass operator reaches that far) and the positions, in one (sorted) order."""
-    accs = []
-    for mu in (MU, 0.0):
-        sim = snowsim.Simulation(_block(mu, jitter=jitter, **visc))
-        st = sim.state
-        st.v[:] = velocity(st.x.astype(np.float64))
-        sim.evaluate(time_step=False)  # sorts the particles: read everything after it
-        accs.append(st.acc.astype(np.float64).copy())
+    """The viscous acceleration of the velocity field velocity(x) with eta = MU everywhere, straight from
+    the scene's operator (``stages.viscosity.viscous_operator``), the velocity, the interior particles
+    (more than 2 h from the surface: the two-pass operator reaches that far) and the positions."""
+    sim = snowsim.Simulation(_block(jitter=jitter, integration="implicit", **visc))
+    step = sim.evaluate(time_step=False)  # sorts the particles and builds the pairs
+    st = sim.state
     x = st.x.astype(np.float64)
+    n = len(x)
+    st.v[:] = velocity(x)
+    op = viscous_operator(ViscosityParams.from_config(sim.scene.config), n, st.v.dtype, sim.model.sph.h)
+    op.bind(st.x, step.nbr_start, step.nbr, step.grad_v)
+    a = np.zeros_like(st.v)
+    op.acceleration(st.rho, np.full(n, MU, dtype=st.v.dtype), st.v, step.nbr_start, step.nbr, step.grad_v, a)
     interior = np.all((x > LO + 4.5 * S) & (x < HI - 4.5 * S), axis=1)
-    return accs[0] - accs[1], st.v.astype(np.float64), interior, x
+    return a.astype(np.float64), st.v.astype(np.float64), interior, x
 
 
 def _zigzag(x):
@@ -129,6 +131,8 @@ def test_the_implicit_operator_is_symmetric_positive_definite(visc):
 
 
 def test_the_operator_fields_are_checked():
+    with pytest.raises(snowsim.scene.SceneError, match=r"hourglass_control.*explicit.*not yet available"):
+        scene({"snow": {"viscosity": {"hourglass_control": 1.0, "integration": "explicit"}}})
     with pytest.raises(snowsim.scene.SceneError, match=r"snow\.viscosity\.hourglass_control"):
         scene({"snow": {"viscosity": {"hourglass_control": -1.0}}})
     with pytest.raises(snowsim.scene.SceneError, match=r"snow\.viscosity\.gradient_correction"):
@@ -190,8 +194,8 @@ def test_a_sheared_newtonian_channel_stays_laminar_at_the_poiseuille_speed_with_
         assert np.sqrt((v[:, 2] ** 2).mean()) < 0.01 * centre[-1]  # laminar (measured 0.1 %)
         lower, upper = x[:, 2] < CH_H, x[:, 2] > CH_H
         assert v[lower, 0].mean() == pytest.approx(v[upper, 0].mean(), rel=0.02)  # symmetric
-    assert centre[1] == pytest.approx(centre[0], rel=0.01)  # steady (measured +0.1 % from 0.1 to 0.15 s)
-    assert centre[1] == pytest.approx(RHO * 9.81 * CH_H**2 / (2 * MU), rel=0.03)  # measured +1.2 %
+    assert centre[1] == pytest.approx(centre[0], rel=0.01)  # steady (measured -0.2 % from 0.1 to 0.15 s)
+    assert centre[1] == pytest.approx(RHO * 9.81 * CH_H**2 / (2 * MU), rel=0.03)  # measured +1.6 %
 
 
 def _plug_run(s, duration):
@@ -211,15 +215,15 @@ def _plug_run(s, duration):
 def test_bingham_plug_flow_in_a_channel_matches_the_closed_form():
     # plug half-width z_p = tau_0 / (rho g) = H/2, H = 10 spacings, after 0.3 s (settled from 0.15 s)
     plug, u_plug, rms = _plug_run(0.005, 0.3)
-    assert plug == pytest.approx(u_plug, rel=0.05)  # measured -2.5 % (the plain operator: +95 %, still rising)
-    assert rms < 0.06  # the profile, RMS of its error / plug speed: measured 5.0 %, mostly the wall layers
+    assert plug == pytest.approx(u_plug, rel=0.05)  # measured +1.2, +1.5 % (plain operator: +95 %, rising)
+    assert rms < 0.05  # the profile, RMS of its error / plug speed: measured 2.9 %
 
 
 @pytest.mark.slow
 def test_bingham_plug_flow_converges_under_refinement():
-    # H = 5, 7.5 and 10 spacings: plug error -12.2 / -4.4 / -2.5 %, profile RMS 14.2 / 7.1 / 5.0 % (measured)
+    # H = 5, 7.5 and 10 spacings: profile RMS 5.0 / 3.4 / 2.9 %, plug -1.5 / +1.3 / +1.5 % (measured)
     runs = [_plug_run(s, 0.3) for s in (0.01, 0.1 / 15, 0.005)]
-    plug_err = [abs(p / u - 1.0) for p, u, _ in runs]
+    for plug, u_plug, _ in runs:
+        assert plug == pytest.approx(u_plug, rel=0.05)
     rms = [r for _, _, r in runs]
-    assert plug_err[0] > plug_err[1] > plug_err[2]
     assert rms[0] > rms[1] > rms[2]

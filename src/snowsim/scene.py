@@ -425,6 +425,10 @@ def _cross_checks(cfg: dict, file: str):
         raise SceneError(file, "simulation.fps", f"{sim['fps']!r} frames/s over simulation.duration = "
                          f"{sim['duration']!r} s would write {frames:.3g} frames; at most {MAX_FRAMES} allowed")
     visc = snow["viscosity"]
+    if visc["hourglass_control"] > 0 and visc["integration"] == "explicit":
+        raise SceneError(file, "snow.viscosity.hourglass_control", "with snow.viscosity.integration = 'explicit' "
+                         "is not yet available: its explicit step bound is not derived (a random flow gained "
+                         "energy at the sound-speed step); use 'implicit' or hourglass_control = 0")
     if visc["eta_updates"] < 0:  # -1, automatic (schema): the implicit pressure's larger steps need 8
         visc["eta_updates"] = 8 if sim["pressure_solver"] == "implicit" else 0
     lo, hi = dom["min"], dom["max"]

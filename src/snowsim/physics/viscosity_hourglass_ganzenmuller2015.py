@@ -105,14 +105,18 @@ def hourglass_stress(x, rho, eta, v, gradv, held, nbr_start, nbr, grad_w, eps2, 
     ``c_ij = 5 beta (eta_i + eta_j) q_ij / (r^2 + eps^2)``.  The operator stays symmetric positive
     semi-definite (a sum of squares).
     gradv: the velocity gradient (row-major 3x3 as 9) the stress was built from.  held (int8, 1: a
-    held particle, ``stages.hold``): a pair with a held particle predicts from the free one's gradient
-    alone (a held particle's own, one-sided against the deeper held layers, would grip the flow).
+    held particle, ``stages.hold``): pairs with a held particle carry no control.  The held particles'
+    extended velocity (``wall_noslip_adami2012``) is a mirror of the free flow's kernel average, not
+    its linear continuation, so any gradient's prediction misses it and the control would grip the
+    flow: the first layers of a channel ran 37 % slow with the held particle's gradient and 14 %
+    with the free one's alone; without the pairs, 3 % (the profile's RMS error 5.0 -> 2.9 %).
     """
     zero = np.zeros(1, dtype=v.dtype)[0]
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         ux, uy, uz = v[i, 0], v[i, 1], v[i, 2]
         ei = eta[i]
+        hi = held[i]
         fx = zero
         fy = zero
         fz = zero
@@ -122,19 +126,17 @@ def hourglass_stress(x, rho, eta, v, gradv, held, nbr_start, nbr, grad_w, eps2, 
             dx = xi - x[j, 0]
             dy = yi - x[j, 1]
             dz = zi - x[j, 2]
-            # x . (w_i G_i + w_j G_j) x with G row-major; w = 1, 1 (or 2, 0 next to a held particle)
-            hi, hj = held[i] != 0, held[j] != 0
-            wi = 1.0 + (hj and not hi) - (hi and not hj)
-            wj = 2.0 - wi
-            gxx = wi * gradv[i, 0] + wj * gradv[j, 0]
-            gxy = wi * (gradv[i, 1] + gradv[i, 3]) + wj * (gradv[j, 1] + gradv[j, 3])
-            gxz = wi * (gradv[i, 2] + gradv[i, 6]) + wj * (gradv[j, 2] + gradv[j, 6])
-            gyy = wi * gradv[i, 4] + wj * gradv[j, 4]
-            gyz = wi * (gradv[i, 5] + gradv[i, 7]) + wj * (gradv[j, 5] + gradv[j, 7])
-            gzz = wi * gradv[i, 8] + wj * gradv[j, 8]
+            # x . (G_i + G_j) x with G row-major
+            gxx = gradv[i, 0] + gradv[j, 0]
+            gxy = gradv[i, 1] + gradv[i, 3] + gradv[j, 1] + gradv[j, 3]
+            gxz = gradv[i, 2] + gradv[i, 6] + gradv[j, 2] + gradv[j, 6]
+            gyy = gradv[i, 4] + gradv[j, 4]
+            gyz = gradv[i, 5] + gradv[i, 7] + gradv[j, 5] + gradv[j, 7]
+            gzz = gradv[i, 8] + gradv[j, 8]
             xgx = dx * (gxx * dx + gxy * dy + gxz * dz) + dy * (gyy * dy + gyz * dz) + dz * gzz * dz
             q = (ux - v[j, 0]) * dx + (uy - v[j, 1]) * dy + (uz - v[j, 2]) * dz - 0.5 * xgx
-            c = beta * XI_HALF * (ei + eta[j]) * q / (dx * dx + dy * dy + dz * dz + eps2)
+            free = 1.0 if held[j] == 0 and hi == 0 else 0.0  # no control across a held particle
+            c = free * beta * XI_HALF * (ei + eta[j]) * q / (dx * dx + dy * dy + dz * dz + eps2)
             gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]
             fx += c * gx
             fy += c * gy
