@@ -430,16 +430,14 @@ class TwoPassOperator:
         self.eps2 = hg.EPS2_OF_H2 * h * h
         self.a_hg = np.zeros((n, 3) if self.beta > 0.0 else (1, 3), dtype=dtype)
         self._x = np.zeros((1, 3), dtype=dtype)
-        self._held = np.zeros(n, dtype=np.int8)
+        self._no_held = np.zeros(n, dtype=np.int8)
+        self._held = self._no_held
 
     def bind(self, x, nbr_start, nbr, grad_w, held=None):
         """This step's positions, neighbour pairs (the correction matrices) and held particles (int8,
         ``stages.hold``; None: none)."""
         self._x = x
-        if held is not None:
-            self._held = held
-        elif self._held.shape[0] != x.shape[0] or self._held.any():
-            self._held = np.zeros(x.shape[0], dtype=np.int8)
+        self._held = self._no_held if held is None else held
         if self.corrected:
             kc.correction_matrices(x, nbr_start, nbr, grad_w, self.minv)
 
@@ -481,11 +479,11 @@ class ImplicitViscosity:
     velocity) with eta fixed, by preconditioned conjugate gradients.
     """
 
-    def __init__(self, n, dtype, tolerance, max_iterations, operator=None):
+    def __init__(self, n, dtype, tolerance, max_iterations, operator):
         z3 = lambda: np.zeros((n, 3), dtype=dtype)  # noqa: E731
         self.r, self.z, self.p, self.ap, self.a_visc = z3(), z3(), z3(), z3(), z3()
         # the viscous acceleration (TwoPassOperator), bound to the step by its owner
-        self.op = operator if operator is not None else TwoPassOperator(n, dtype, 1.0)
+        self.op = operator
         # the eta updates' velocity gradient (the two-pass operator's own buffer: it reuses the gradient)
         self.gradv = self.op.gradv
         self.pinv = np.zeros((n, 6), dtype=dtype)
