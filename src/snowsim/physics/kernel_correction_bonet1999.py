@@ -69,31 +69,35 @@ def correction_matrices(x, nbr_start, nbr, grad_w, minv):
         minv[i, 8] = (m00 * m11 - m01 * m10) * inv
 
 
-@njit(parallel=True, cache=True)
-def correct_gradient(gradv, minv):
-    """gradv[i] <- gradv[i] M_i^-1 (row-major 3x3 as 9, in place)."""
-    for i in prange(gradv.shape[0]):
-        for a in range(3):
-            g0, g1, g2 = gradv[i, 3 * a], gradv[i, 3 * a + 1], gradv[i, 3 * a + 2]
-            for b in range(3):
-                gradv[i, 3 * a + b] = g0 * minv[i, b] + g1 * minv[i, 3 + b] + g2 * minv[i, 6 + b]
+@njit(inline="always", cache=True)
+def times_minv(minv, i, a0, a1, a2):
+    """The row vector (a0, a1, a2) times M_i^-1 (minv[i], row-major 3x3 as 9)."""
+    return (a0 * minv[i, 0] + a1 * minv[i, 3] + a2 * minv[i, 6],
+            a0 * minv[i, 1] + a1 * minv[i, 4] + a2 * minv[i, 7],
+            a0 * minv[i, 2] + a1 * minv[i, 5] + a2 * minv[i, 8])
+
+
+@njit(inline="always", cache=True)
+def store_corrected(p, i, minv, t00, t11, t22, t01, t02, t12):
+    """p[i] = tau M_i^-T, row-major 3x3 as 9, for the symmetric tau (xx, yy, zz, xy, xz, yz) [Pa]."""
+    for b in range(3):  # (M^-T)[c, b] = minv[b, c]
+        c0, c1, c2 = minv[i, 3 * b], minv[i, 3 * b + 1], minv[i, 3 * b + 2]
+        p[i, b] = t00 * c0 + t01 * c1 + t02 * c2
+        p[i, 3 + b] = t01 * c0 + t11 * c1 + t12 * c2
+        p[i, 6 + b] = t02 * c0 + t12 * c1 + t22 * c2
 
 
 @njit(parallel=True, cache=True)
 def corrected_stress(tau, minv, p):
     """p[i] = tau_i M_i^-T, row-major 3x3 as 9 (tau: xx, yy, zz, xy, xz, yz) [Pa]."""
     for i in prange(tau.shape[0]):
-        t00, t11, t22, t01, t02, t12 = tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5]
-        for b in range(3):  # (M^-T)[c, b] = minv[b, c]
-            c0, c1, c2 = minv[i, 3 * b], minv[i, 3 * b + 1], minv[i, 3 * b + 2]
-            p[i, b] = t00 * c0 + t01 * c1 + t02 * c2
-            p[i, 3 + b] = t01 * c0 + t11 * c1 + t12 * c2
-            p[i, 6 + b] = t02 * c0 + t12 * c1 + t22 * c2
+        store_corrected(p, i, minv, tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5])
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def tensor_divergence_acceleration(rho, p, nbr_start, nbr, grad_w, out):
-    """out[i] = sum_j (P_i + P_j) . V_j grad W_ij / rho_i [m/s^2], P row-major 3x3 as 9."""
+def tensor_divergence_acceleration(rho, p, nbr_start, nbr, grad_w, out, f_add=None):
+    """out[i] = sum_j (P_i + P_j) . V_j grad W_ij / rho_i [m/s^2], P row-major 3x3 as 9, plus
+    f_add[i] / rho_i if given (f_add: a force density [N/m^3])."""
     zero = np.zeros(1, dtype=p.dtype)[0]
     for i in prange(rho.shape[0]):
         fx = zero
@@ -106,6 +110,10 @@ def tensor_divergence_acceleration(rho, p, nbr_start, nbr, grad_w, out):
             fy += (p[i, 3] + p[j, 3]) * gx + (p[i, 4] + p[j, 4]) * gy + (p[i, 5] + p[j, 5]) * gz
             fz += (p[i, 6] + p[j, 6]) * gx + (p[i, 7] + p[j, 7]) * gy + (p[i, 8] + p[j, 8]) * gz
         inv = 1.0 / rho[i]
+        if f_add is not None:
+            fx += f_add[i, 0]
+            fy += f_add[i, 1]
+            fz += f_add[i, 2]
         out[i, 0] = fx * inv
         out[i, 1] = fy * inv
         out[i, 2] = fz * inv

@@ -53,8 +53,10 @@ GAMMA_FLOOR = 1e-12
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
-    """gradv[i] = (grad v)_i = sum_j (v_j - v_i) (x) V_j grad W_ij, row-major 3x3 as 9 [1/s], eq. (6).
+def velocity_gradient(v, nbr_start, nbr, grad_w, gradv, minv=None):
+    """gradv[i] = (grad v)_i = sum_j (v_j - v_i) (x) V_j grad W_ij, row-major 3x3 as 9 [1/s], eq. (6);
+    with minv ((n, 9), ``kernel_correction_bonet1999.correction_matrices``) the corrected gradient
+    (grad v)_i M_i^-1.
 
     grad_w: V_j grad W_ij per neighbour pair (``sph_kernels_mueller2003.pair_gradients``),
     with snow-object pairs zeroed (``pair_gradients(..., split=True)``) when there are
@@ -91,6 +93,10 @@ def velocity_gradient(v, nbr_start, nbr, grad_w, gradv):
             g20 += wz * gx
             g21 += wz * gy
             g22 += wz * gz
+        if minv is not None:
+            g00, g01, g02 = kc.times_minv(minv, i, g00, g01, g02)
+            g10, g11, g12 = kc.times_minv(minv, i, g10, g11, g12)
+            g20, g21, g22 = kc.times_minv(minv, i, g20, g21, g22)
         gradv[i, 0] = g00
         gradv[i, 1] = g01
         gradv[i, 2] = g02
@@ -221,10 +227,26 @@ def viscous_stress(gradv, eta, tau):
         tau[i, 5] = e * (g[5] + g[7])
 
 
+@njit(parallel=True, cache=True)
+def strain_and_stress(gradv, eta, strain, tau):
+    """strain[i] = D_i = G + G^T and tau[i] = eta_i D_i, both (xx, yy, zz, xy, xz, yz) [1/s], [Pa]
+    (``viscous_stress`` plus the strain the hourglass control reads)."""
+    for i in prange(gradv.shape[0]):
+        g = gradv[i]
+        e = eta[i]
+        d0, d1, d2 = 2.0 * g[0], 2.0 * g[4], 2.0 * g[8]
+        d3, d4, d5 = g[1] + g[3], g[2] + g[6], g[5] + g[7]
+        strain[i, 0], strain[i, 1], strain[i, 2] = d0, d1, d2
+        strain[i, 3], strain[i, 4], strain[i, 5] = d3, d4, d5
+        tau[i, 0], tau[i, 1], tau[i, 2] = e * d0, e * d1, e * d2
+        tau[i, 3], tau[i, 4], tau[i, 5] = e * d3, e * d4, e * d5
+
+
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
+def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out, f_add=None):
     """out[i] = f_i / rho_i with f_i = sum_j (tau_i + tau_j) . V_j grad W_ij [m/s^2]
-    (grad_w as in ``velocity_gradient``)."""
+    (grad_w as in ``velocity_gradient``), plus f_add[i] / rho_i if given
+    (f_add: a force density [N/m^3])."""
     zero = np.zeros(1, dtype=tau.dtype)[0]  # accumulate in the state's precision
     for i in prange(rho.shape[0]):
         txx, tyy, tzz, txy, txz, tyz = tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5]
@@ -246,6 +268,10 @@ def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out):
             fy += sxy * gx + syy * gy + syz * gz
             fz += sxz * gx + syz * gy + szz * gz
         inv = 1.0 / rho[i]
+        if f_add is not None:
+            fx += f_add[i, 0]
+            fy += f_add[i, 1]
+            fz += f_add[i, 2]
         out[i, 0] = fx * inv
         out[i, 1] = fy * inv
         out[i, 2] = fz * inv
@@ -423,46 +449,46 @@ class TwoPassOperator:
         self.gradv = np.zeros((n, 9), dtype=dtype)
         self.tau = np.zeros((n, 6), dtype=dtype)
         self.corrected = corrected
-        if corrected:
-            self.minv = np.zeros((n, 9), dtype=dtype)
-            self.pt = np.zeros((n, 9), dtype=dtype)
+        # M^-1 and P = tau M^-T of the correction (1-row stand-ins when it is off)
+        self.minv = np.zeros((n if corrected else 1, 9), dtype=dtype)
+        self.pt = np.zeros((n if corrected else 1, 9), dtype=dtype)
         self.beta = float(hourglass)  # strength of the hourglass control (hg.hourglass_stress), 0: none
         self.eps2 = hg.EPS2_OF_H2 * h * h
-        self.a_hg = np.zeros((n, 3) if self.beta > 0.0 else (1, 3), dtype=dtype)
+        self.f_hg = np.zeros((n, 3) if self.beta > 0.0 else (1, 3), dtype=dtype)
+        self.strain = np.zeros((n, 6) if self.beta > 0.0 else (1, 6), dtype=dtype)  # D = G + G^T, for the control
         self._x = np.zeros((1, 3), dtype=dtype)
-        self._no_held = np.zeros(n, dtype=np.int8)
-        self._held = self._no_held
+        self._held = None  # int8 mask of held particles (stages.hold), None: none
 
     def bind(self, x, nbr_start, nbr, grad_w, held=None):
         """This step's positions, neighbour pairs (the correction matrices) and held particles (int8,
         ``stages.hold``; None: none)."""
         self._x = x
-        self._held = self._no_held if held is None else held
+        self._held = held
         if self.corrected:
             kc.correction_matrices(x, nbr_start, nbr, grad_w, self.minv)
 
     def gradient(self, v, nbr_start, nbr, grad_w, out):
         """out = the velocity gradient the stress and the yield law read [1/s], (n, 9)."""
-        velocity_gradient(v, nbr_start, nbr, grad_w, out)
-        if self.corrected:
-            kc.correct_gradient(out, self.minv)
+        velocity_gradient(v, nbr_start, nbr, grad_w, out, self.minv if self.corrected else None)
 
     def acceleration(self, rho, eta, v, nbr_start, nbr, grad_w, out, gradv=None):
         """out = div(eta D(v)) / rho [m/s^2]; gradv, if given, is ``gradient(v)`` already computed."""
         if gradv is None:
             self.gradient(v, nbr_start, nbr, grad_w, self.gradv)
             gradv = self.gradv
-        viscous_stress(gradv, eta, self.tau)
-        if self.beta > 0.0:
-            hg.hourglass_stress(self._x, rho, eta, v, gradv, self._held, nbr_start, nbr, grad_w, self.eps2,
-                                   self.beta, self.tau, self.a_hg)
-        if self.corrected:
-            kc.corrected_stress(self.tau, self.minv, self.pt)
-            kc.tensor_divergence_acceleration(rho, self.pt, nbr_start, nbr, grad_w, out)
+        if self.beta > 0.0:  # the control's pair loop also finishes the corrected stress P
+            strain_and_stress(gradv, eta, self.strain, self.tau)
+            hg.hourglass_stress(self._x, eta, v, self.strain, self._held, nbr_start, nbr, grad_w, self.eps2,
+                                self.beta, self.tau, self.f_hg, self.corrected, self.minv, self.pt)
         else:
-            stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, out)
-        if self.beta > 0.0:
-            hg.add_into(out, self.a_hg)
+            viscous_stress(gradv, eta, self.tau)
+            if self.corrected:
+                kc.corrected_stress(self.tau, self.minv, self.pt)
+        f_hg = self.f_hg if self.beta > 0.0 else None  # the control's direct pair part
+        if self.corrected:
+            kc.tensor_divergence_acceleration(rho, self.pt, nbr_start, nbr, grad_w, out, f_hg)
+        else:
+            stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, out, f_hg)
 
     def preconditioner(self, m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv):
         if self.beta > 0.0:  # the hourglass term's direct pair part is the pair form's block
