@@ -60,11 +60,12 @@ def _zigzag(x):
     return v
 
 
-CORRECTED = {"gradient_correction": True}
-CONTROLLED = {"gradient_correction": True, "hourglass_control": 1.0}
+PLAIN = {"gradient_correction": False, "hourglass_control": 0.0}  # the paper's operator
+CORRECTED = {"gradient_correction": True, "hourglass_control": 0.0}
+CONTROLLED = {"gradient_correction": True, "hourglass_control": 1.0}  # the default with implicit viscosity
 
 
-@pytest.mark.parametrize("visc", [{}, CORRECTED], ids=["plain", "corrected"])
+@pytest.mark.parametrize("visc", [PLAIN, CORRECTED], ids=["plain", "corrected"])
 def test_the_two_pass_operator_is_blind_to_a_layer_zigzag(visc):
     scale = MU / RHO * 4 * 0.01 / S**2  # nu |d2u/dz2| of the zigzag on the grid [m/s^2]
     a, _, inner, _ = _viscous_acceleration(_zigzag, **visc)
@@ -81,7 +82,7 @@ def test_hourglass_control_damps_the_zigzag(beta, least):
     assert np.abs(a[inner, 1:]).max() < 1e-3 * scale  # along x only (float32 rounding)
 
 
-@pytest.mark.parametrize("visc, rel", [({}, 0.12), (CORRECTED, 0.01), (CONTROLLED, 0.01)],
+@pytest.mark.parametrize("visc, rel", [(PLAIN, 0.12), (CORRECTED, 0.01), (CONTROLLED, 0.01)],
                          ids=["plain", "corrected", "controlled"])
 def test_a_quadratic_shear_flow_has_its_exact_viscous_force(visc, rel):
     # plain: 0.897 of it (the lattice's M = sum_j (x_j - x_i) (x) V_j grad W_ij is about 0.95 I);
@@ -94,7 +95,7 @@ def test_a_quadratic_shear_flow_has_its_exact_viscous_force(visc, rel):
     assert a[inner, 0].std() < 0.02 * want  # the same everywhere inside
 
 
-@pytest.mark.parametrize("visc", [{}, CONTROLLED], ids=["plain", "controlled"])
+@pytest.mark.parametrize("visc", [PLAIN, CONTROLLED], ids=["plain", "controlled"])
 def test_the_viscous_force_conserves_momentum_and_only_dissipates(visc):
     def random_field(x):  # the same draws for both runs (same initial particle order)
         return np.random.default_rng(3).normal(0.0, 0.05, size=x.shape)
@@ -106,7 +107,7 @@ def test_the_viscous_force_conserves_momentum_and_only_dissipates(visc):
     assert (f * v).sum() < 0.0  # power: dissipation only
 
 
-@pytest.mark.parametrize("visc", [{}, CORRECTED, CONTROLLED], ids=["plain", "corrected", "controlled"])
+@pytest.mark.parametrize("visc", [PLAIN, CORRECTED, CONTROLLED], ids=["plain", "corrected", "controlled"])
 def test_the_implicit_operator_is_symmetric_positive_definite(visc):
     # conjugate gradients need A = A^T > 0, also with a viscosity that varies (pairs' eta_i + eta_j)
     sim = snowsim.Simulation(_block(integration="implicit", jitter=0.2, **visc))
@@ -133,8 +134,14 @@ def test_the_implicit_operator_is_symmetric_positive_definite(visc):
 def test_the_operator_fields_are_checked():
     with pytest.raises(snowsim.scene.SceneError, match=r"hourglass_control.*explicit.*not yet available"):
         scene({"snow": {"viscosity": {"hourglass_control": 1.0, "integration": "explicit"}}})
+    with pytest.raises(snowsim.scene.SceneError, match=r"snow\.viscosity\.hourglass_control.*-1 \(automatic\)"):
+        scene({"snow": {"viscosity": {"hourglass_control": -0.5}}})
     with pytest.raises(snowsim.scene.SceneError, match=r"snow\.viscosity\.hourglass_control"):
-        scene({"snow": {"viscosity": {"hourglass_control": -1.0}}})
+        scene({"snow": {"viscosity": {"hourglass_control": -2.0}}})
+    auto = {"hourglass_control": -1.0}  # the default: on with implicit viscosity, off with explicit
+    assert scene({"snow": {"viscosity": auto}}).config["snow"]["viscosity"]["hourglass_control"] == 1.0
+    explicit = scene({"snow": {"viscosity": {**auto, "integration": "explicit"}}})
+    assert explicit.config["snow"]["viscosity"]["hourglass_control"] == 0.0
     with pytest.raises(snowsim.scene.SceneError, match=r"snow\.viscosity\.gradient_correction"):
         scene({"snow": {"viscosity": {"gradient_correction": 2}}})
 

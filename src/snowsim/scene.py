@@ -425,6 +425,11 @@ def _cross_checks(cfg: dict, file: str):
         raise SceneError(file, "simulation.fps", f"{sim['fps']!r} frames/s over simulation.duration = "
                          f"{sim['duration']!r} s would write {frames:.3g} frames; at most {MAX_FRAMES} allowed")
     visc = snow["viscosity"]
+    if visc["hourglass_control"] < 0:  # automatic (schema)
+        if visc["hourglass_control"] != -1.0:
+            raise SceneError(file, "snow.viscosity.hourglass_control", "must be >= 0, or -1 (automatic), got "
+                             f"{visc['hourglass_control']!r}")
+        visc["hourglass_control"] = 1.0 if visc["integration"] == "implicit" else 0.0
     if visc["hourglass_control"] > 0 and visc["integration"] == "explicit":
         raise SceneError(file, "snow.viscosity.hourglass_control", "with snow.viscosity.integration = 'explicit' "
                          "is not yet available: its explicit step bound is not derived (a random flow gained "

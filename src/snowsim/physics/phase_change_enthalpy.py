@@ -44,9 +44,16 @@ from .sintering_takahashi import activity
 from .viscosity_herschel_bulkley import GAMMA_FLOOR, shear_rate
 
 WATER_FRACTION = 1.0 - 1e-6
-"""A particle with at least this liquid fraction is water (phase ``WATER``): less than a millionth
+"""Snow with at least this liquid fraction becomes water (phase ``WATER``): less than a millionth
 of its mass ice.  Not 1 exactly: water cooled by rounding-level conduction at 0 °C would flicker
 between the phases."""
+
+ICE_FRACTION_OF_WATER = 1e-3
+"""Water becomes snow again only when more than this share of its mass has frozen (a hysteresis
+band).  At the melting point the liquid fraction also moves with the pressure (T_m = T_m0 - beta
+f_c p): a 200 Pa swing moves w by 1e-6, so water at rest at 0 °C with a single threshold flipped
+to snow where its pressure fluctuated (40 particles within 0.4 s under a snow layer), taking the
+snow's density and strength deep in the water."""
 
 
 @njit(inline="always", cache=True)
@@ -100,7 +107,8 @@ def enthalpy_rate(x, m, rho, fill, T, lam, m_th, c_ref, nbr_start, nbr, l, lap_c
 def phase_change(h, dhdt, dt, p, phase, c_p, t_m0, slope, c_i, c_w, latent, T, w, refrozen, t_melt):
     """h += dt dh/dt; then T, w, the refrozen fraction, the melting point and the phase from h and p.
 
-    slope = beta f_c [K/Pa]; snow becomes WATER when w reaches ``WATER_FRACTION`` and SNOW again below;
+    slope = beta f_c [K/Pa]; snow becomes WATER when w reaches ``WATER_FRACTION`` and SNOW again when
+    w falls below 1 - ``ICE_FRACTION_OF_WATER``;
     t_melt[i]: T_m(p_i) [°C] (objects: NaN-free 0, unused).
     """
     for i in prange(h.shape[0]):
@@ -122,7 +130,11 @@ def phase_change(h, dhdt, dt, p, phase, c_p, t_m0, slope, c_i, c_w, latent, T, w
         T[i] = t_new
         w[i] = w_new
         t_melt[i] = tm
-        phase[i] = WATER if w_new >= WATER_FRACTION else SNOW
+        if phase[i] == WATER:
+            if w_new < 1.0 - ICE_FRACTION_OF_WATER:
+                phase[i] = SNOW
+        elif w_new >= WATER_FRACTION:
+            phase[i] = WATER
 
 
 @njit(cache=True)
