@@ -1,7 +1,7 @@
 """Whole runs of one scene in two configurations, advanced in turn in one process: wall s per simulated s.
 
 usage: python benchmarks/paired_runs.py stomp --a '{}' --b '{"snow": {"viscosity": {"hourglass_control": 0}}}'
-                                        [--chunk 0.05] [--until 2.0]
+                                        [--b-scene other.toml] [--chunk 0.05] [--until 2.0]
 
 Both simulations are built, compiled by a 0.02 s run of each (the JIT is not timed), then
 advanced ``--chunk`` simulated seconds at a time, A then B, to ``--until`` (the scene's
@@ -9,7 +9,8 @@ duration by default).  Alternating in short chunks puts both under the same mach
 which drifts within minutes on a shared machine; the ratio is what to quote.  No frames are
 written (``Simulation.advance``).  Reports per configuration the wall and CPU seconds, the
 wall seconds per simulated second, steps, mean dt and CG iterations per step, and the ratio
-B / A of the wall time.
+B / A of the wall time.  ``--b-scene`` gives B a scene of its own (a copy with a list entry
+changed, which an override cannot do: it replaces lists whole).
 """
 
 import argparse
@@ -24,10 +25,12 @@ def main():
     ap.add_argument("scene")
     ap.add_argument("--a", type=json.loads, default={}, help="scene keys to merge for A (JSON)")
     ap.add_argument("--b", type=json.loads, default={}, help="scene keys to merge for B (JSON)")
+    ap.add_argument("--b-scene", default=None, help="B's scene (default: the same as A's)")
     ap.add_argument("--chunk", type=float, default=0.05, help="simulated seconds per turn")
     ap.add_argument("--until", type=float, default=None, help="simulated end time (default: the scene's duration)")
     a = ap.parse_args()
-    sims = {k: snowsim.Simulation(snowsim.load_scene(a.scene, o or None)) for k, o in (("A", a.a), ("B", a.b))}
+    scenes = (("A", a.scene, a.a), ("B", a.b_scene or a.scene, a.b))
+    sims = {k: snowsim.Simulation(snowsim.load_scene(f, o or None)) for k, f, o in scenes}
     until = a.until if a.until is not None else sims["A"].scene.config["simulation"]["duration"]
     for s in sims.values():  # compile; the timed run starts from this state
         s.advance(0.02)
@@ -43,7 +46,7 @@ def main():
             s.advance(step)
             wall[k] += time.perf_counter() - t
             cpu[k] += time.process_time() - c
-    out = {"scene": a.scene, "until_s": until, "A": a.a, "B": a.b}
+    out = {"scene": a.scene, "b_scene": a.b_scene, "until_s": until, "A": a.a, "B": a.b}
     for k, s in sims.items():
         steps = s.stats.steps - s0[k][0]
         span = s.state.time - s0[k][2]

@@ -78,6 +78,16 @@ def times_minv(minv, i, a0, a1, a2):
 
 
 @njit(inline="always", cache=True)
+def pair_corrected_gradient(minv, i, j, gx, gy, gz):
+    """(M_i^-T + M_j^-T) g / 2 for the pair gradient g = V_j grad W_ij: the gradient vector with
+    which a neighbour's velocity enters the corrected gradients of i and j (for the implicit
+    operator's diagonal block, ``viscosity_herschel_bulkley.block_preconditioner``)."""
+    return (0.5 * ((minv[i, 0] + minv[j, 0]) * gx + (minv[i, 3] + minv[j, 3]) * gy + (minv[i, 6] + minv[j, 6]) * gz),
+            0.5 * ((minv[i, 1] + minv[j, 1]) * gx + (minv[i, 4] + minv[j, 4]) * gy + (minv[i, 7] + minv[j, 7]) * gz),
+            0.5 * ((minv[i, 2] + minv[j, 2]) * gx + (minv[i, 5] + minv[j, 5]) * gy + (minv[i, 8] + minv[j, 8]) * gz))
+
+
+@njit(inline="always", cache=True)
 def store_corrected(p, i, minv, t00, t11, t22, t01, t02, t12):
     """p[i] = tau M_i^-T, row-major 3x3 as 9, for the symmetric tau (xx, yy, zz, xy, xz, yz) [Pa]."""
     for b in range(3):  # (M^-T)[c, b] = minv[b, c]

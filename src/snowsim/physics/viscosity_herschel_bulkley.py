@@ -47,6 +47,7 @@ from . import kernel_correction_bonet1999 as kc
 from . import viscosity_hourglass_ganzenmuller2015 as hg
 from .integrator_symplectic_euler import dirichlet_rows, zero_rows
 from .sym3 import scaled_or_identity, store6, sym3_apply, sym3_inverse
+from .viscosity_hourglass_ganzenmuller2015 import XI_HALF
 
 GAMMA_FLOOR = 1e-12
 """Shear rates below this [1/s] are treated as this (avoids 0/0)."""
@@ -278,24 +279,51 @@ def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out, f_add=
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv):
+def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv, minv=None, x=None, eps2=0.0,
+                         beta=0.0):
     """pinv[i] = B_i^-1 (xx, xy, xz, yy, yz, zz), B_i the approximate 3x3 diagonal block of the
     implicit operator, for block-Jacobi preconditioning [s/kg]::
 
-        B_i = (m_i/dt) C_i + V_i^2 sum_j (eta_i + eta_j) V_j (|g|^2 I + g g^T) / 2,   g = grad W_ij
+        B_i = (m_i/dt) C_i + V_i^2 sum_j (eta_i + eta_j) V_j (|g|^2 I + g g^T) / 2
+                           - beta 5 V_i sum_j (eta_i + eta_j) (x_ij (x) g_ij) / (r^2 + eps^2)
 
-    (C_i = I, or the contact matrix ac[i] with ``use_ac``).  Its trace / 3 is the scalar Jacobi
-    diagonal used before (m_i/dt + V_i^2 sum_j (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j); unlike
-    it the block keeps the direction of a contact's stiffness (a particle pressed on a wall is
-    stiff along the normal only), which a scalar preconditioner averages away (stomp with the
-    implicit contacts: 10.6 -> 6.6 CG iterations per step).
+    g = grad W_ij; with minv (the gradient correction, ``kernel_correction_bonet1999``) g is
+    (M_i^-T + M_j^-T) grad W_ij / 2 in the first sum: a particle whose neighbours lie on one side
+    has M^-1 up to about 2 along the normal, and the plain block then under-reads its stiffness
+    (a whole stomp run: 10.5 -> 9.4 CG iterations per step).  The second sum
+    is the direct pair part of the hourglass control of strength beta
+    (``viscosity_hourglass_ganzenmuller2015``; x: positions, needed when beta > 0; its part through
+    the gradient is left out); x_ij (x) grad W_ij is symmetric negative semi-definite (grad W_ij =
+    W'(r) x_ij / r, W' <= 0).  C_i = I, or the contact matrix ac[i] with ``use_ac``.
+
+    The first sum's trace / 3 is the scalar Jacobi diagonal used before (m_i/dt + V_i^2 sum_j
+    (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j); unlike it the block keeps the direction of a
+    contact's stiffness (a particle pressed on a wall is stiff along the normal only), which a
+    scalar preconditioner averages away (stomp with the implicit contacts: 10.6 -> 6.6 CG
+    iterations per step).
     """
     for i in prange(m.shape[0]):
         b0, b1, b2, b3, b4, b5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        vi = m[i] / rho[i]
+        f_pair = -beta * XI_HALF / (0.5 * vi)  # the pair part, scaled as the first sum (times 0.5 vi^2 below)
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]  # V_j grad W_ij
-            c = (eta[i] + eta[j]) * rho[j] / m[j]  # (eta_i + eta_j) / V_j, times V_j^2 |grad W|^2 below
+            e = eta[i] + eta[j]
+            if beta > 0.0:
+                dx = x[i, 0] - x[j, 0]
+                dy = x[i, 1] - x[j, 1]
+                dz = x[i, 2] - x[j, 2]
+                cp = f_pair * e / (dx * dx + dy * dy + dz * dz + eps2)
+                b0 += cp * dx * gx
+                b1 += cp * dx * gy
+                b2 += cp * dx * gz
+                b3 += cp * dy * gy
+                b4 += cp * dy * gz
+                b5 += cp * dz * gz
+            if minv is not None:
+                gx, gy, gz = kc.pair_corrected_gradient(minv, i, j, gx, gy, gz)
+            c = e * rho[j] / m[j]  # (eta_i + eta_j) / V_j, times V_j^2 |grad W|^2 below
             g2 = gx * gx + gy * gy + gz * gz
             b0 += c * (g2 + gx * gx)
             b1 += c * gx * gy
@@ -303,7 +331,6 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
             b3 += c * (g2 + gy * gy)
             b4 += c * gy * gz
             b5 += c * (g2 + gz * gz)
-        vi = m[i] / rho[i]
         f = 0.5 * vi * vi
         a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, m[i] / dt, use_ac)
         a0 += f * b0
@@ -491,11 +518,9 @@ class TwoPassOperator:
             stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, out, f_hg)
 
     def preconditioner(self, m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv):
-        if self.beta > 0.0:  # the hourglass term's direct pair part is the pair form's block
-            hg.block_preconditioner(self._x, m, rho, eta, nbr_start, nbr, grad_w, self.eps2, self.beta, dt, use_ac,
-                                    ac, pinv)
-        else:
-            block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv)
+        """pinv = the inverse diagonal blocks of the implicit operator (``block_preconditioner``)."""
+        block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv,
+                             self.minv if self.corrected else None, self._x, self.eps2, self.beta)
 
 
 class ImplicitViscosity:
@@ -508,6 +533,7 @@ class ImplicitViscosity:
     def __init__(self, n, dtype, tolerance, max_iterations, operator):
         z3 = lambda: np.zeros((n, 3), dtype=dtype)  # noqa: E731
         self.r, self.z, self.p, self.ap, self.a_visc = z3(), z3(), z3(), z3(), z3()
+        self._r0, self._z0, self._p0 = z3(), z3(), z3()  # r, z, p at u = v*, while a warm start is tried
         # the viscous acceleration (TwoPassOperator), bound to the step by its owner
         self.op = operator
         # the eta updates' velocity gradient (the two-pass operator's own buffer: it reuses the gradient)
@@ -605,6 +631,7 @@ class ImplicitViscosity:
         # residual at u = v* (the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
         if a_prev is not None and rz > target:
+            self._r0[:], self._z0[:], self._p0[:] = self.r, self.z, self.p  # the start from v*, kept
             warm_guess(v_star, a_prev, dt, given, u)
             self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
             rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z,
@@ -613,9 +640,7 @@ class ImplicitViscosity:
                 rz = rz_warm
             else:  # the old change is no help (e.g. right after an impact): start from v* again
                 u[:] = v_star
-                self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-                rz, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z,
-                                self.p)
+                self.r[:], self.z[:], self.p[:] = self._r0, self._z0, self._p0
         rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, u, rz, target, 0)
         self.last_eta_updates = 0
         for _ in range(eta_updates if yield_law is not None else 0):

@@ -41,51 +41,12 @@ from numba import njit, prange
 
 from . import FASTMATH
 from .kernel_correction_bonet1999 import store_corrected
-from .sym3 import scaled_or_identity, store6, sym3_inverse
 
 XI_HALF = 5.0
 """Monaghan's xi / 2 = d + 2 in three dimensions: the pair form's factor for div(2 eta D)."""
 
 EPS2_OF_H2 = 0.01
 """eps^2 / h^2 in the pair form's denominator (keeps it finite for particles that nearly touch)."""
-
-
-@njit(parallel=True, cache=True, fastmath=FASTMATH)
-def block_preconditioner(x, m, rho, eta, nbr_start, nbr, grad_w, eps2, beta, dt, use_ac, ac, pinv):
-    """pinv[i] = B_i^-1 (xx, xy, xz, yy, yz, zz) [s/kg], B_i the approximate 3x3 diagonal block of the
-    implicit operator with hourglass control of strength beta::
-
-        B_i = (m_i/dt) C_i + V_i^2 sum_j (eta_i + eta_j) V_j (|g|^2 I + g g^T) / 2
-                           - beta 5 V_i sum_j (eta_i + eta_j) (x_ij (x) g_ij) / (r^2 + eps^2)
-
-    with g_ij = grad W_ij: the two-pass block (``viscosity_herschel_bulkley.block_preconditioner``) and
-    the direct pair part of the control (its part through the gradient left out; x_ij (x) grad W_ij
-    is symmetric negative semi-definite: grad W_ij = W'(r) x_ij / r, W' <= 0; C_i = I, or the contact
-    matrix ac[i] with ``use_ac``)."""
-    for i in prange(m.shape[0]):
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-        b0, b1, b2, b3, b4, b5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        vi = m[i] / rho[i]
-        f_two = 0.5 * vi * vi
-        f_pair = -beta * XI_HALF * vi
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            j = nbr[k]
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
-            dz = zi - x[j, 2]
-            e = eta[i] + eta[j]
-            gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]  # V_j grad W_ij
-            c2 = f_two * e * rho[j] / m[j]
-            g2 = gx * gx + gy * gy + gz * gz
-            cp = f_pair * e / (dx * dx + dy * dy + dz * dz + eps2)
-            b0 += c2 * (g2 + gx * gx) + cp * dx * gx
-            b1 += c2 * gx * gy + cp * dx * gy
-            b2 += c2 * gx * gz + cp * dx * gz
-            b3 += c2 * (g2 + gy * gy) + cp * dy * gy
-            b4 += c2 * gy * gz + cp * dy * gz
-            b5 += c2 * (g2 + gz * gz) + cp * dz * gz
-        a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, m[i] / dt, use_ac)
-        store6(pinv, i, sym3_inverse(a0 + b0, a1 + b1, a2 + b2, a3 + b3, a4 + b4, a5 + b5))
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
