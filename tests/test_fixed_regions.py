@@ -92,17 +92,23 @@ def test_the_nusselt_profile_is_in_balance_with_gravity_at_the_held_floor():
 
 @pytest.mark.slow
 def test_a_newtonian_film_on_a_held_floor_runs_at_the_nusselt_speed():
+    """The top two layers' mean speed against the Nusselt profile rho g sin(theta) (h z - z^2 / 2) / mu
+    at their mean height z, for the window's thickness h now: the film is finite and spreads, so
+    the middle thins (h / H = 0.995 / 0.98 / 0.96 at 0.15 / 0.25 / 0.35 s, from the window's particle
+    count).  Measured -1.5 / -1.0 / -2.9 % at those times (against the first thickness H: -2.5 /
+    -4.8 / -9.8 %).  The paper's operator read -1.4 % against H at 0.25 and 0.3 s, by luck: its zigzag
+    mode ran the floor layer at 1.95x (docs/physics.md#viscous-operator)."""
     sim = snowsim.Simulation(_film(duration=0.3))
     st = sim.state
-    speeds = []
-    for _ in range(2):  # t = 0.25 s and 0.3 s: about 12 e-folds of the start-up
-        sim.advance(0.25 if not speeds else 0.05)
+    n0 = int(_window(st).sum())
+    for t in (0.25, 0.3):  # about 12 e-folds of the start-up
+        sim.advance(t - st.time)
         sel = _window(st)
+        h = H * sel.sum() / n0
         top = sel & (st.x[:, 2] > H - 2 * S)
-        speeds.append(float(st.v[top, 0].mean()))
-    u_s = _nusselt(H - S)  # the top two layers' mean height, about H - S
-    for u in speeds:
-        assert u == pytest.approx(u_s, rel=0.05)  # measured -1.4 % at both times
+        z = float(st.x[top, 2].mean())
+        u_s = RHO * G * math.sin(THETA) / MU * (h * z - z * z / 2)
+        assert float(st.v[top, 0].mean()) == pytest.approx(u_s, rel=0.05), t
 
 
 def test_fixed_regions_are_checked():
