@@ -59,10 +59,11 @@ def attached_fraction(sc, t_lift):
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_plate_lift(make_scene, T, q, lo, hi, solver):
     """The plate bonds 10x as strongly as snow to snow.  The contact layer must tear from the
-    snowpack's yield stress: with the default viscous operator (corrected, hourglass controlled)
-    5x still held it at 0.5 and 1 ms steps and with the explicit pressure (0.4 ms), but not at the
-    implicit solvers' 1.5 ms step (the explicit sintering force against the implicit viscosity:
-    the step dependence issue 17 names), and 2.5x did not hold it with the explicit pressure."""
+    snowpack's yield stress, and with the default viscous operator (corrected, hourglass controlled)
+    5x is on the edge: with the explicit pressure (0.4 ms steps) it held (2.5x did not); with the
+    implicit solvers (1.5 ms) the share held went 0.0 -> 0.81 with a change of the CG
+    preconditioner alone, and was 1.0 with the CG tolerance at 1e-5 (default 1e-3), with eta lagged
+    (eta_updates = 0), or at 0.5 and 1 ms steps (issue 17's notes)."""
     frac, n = attached_fraction(plate_scene(make_scene, T, q=q, q_plate=10 * q, solver=solver), 0.35)
     assert n >= 25  # a real contact layer formed under the plate
     assert lo <= frac <= hi
