@@ -58,12 +58,12 @@ def machine_key(threads: int) -> str:
     return f"{llvm.get_host_cpu_name()}-{threads}threads-{numba.threading_layer()}"
 
 
-def run_case(case: str, out: Path) -> dict:
-    """Run ``CASES[case]`` into ``out``; per file and array: its hash and sum |a|."""
+def run_case(case: str, out: Path, frames: int | None = None) -> dict:
+    """Run ``CASES[case]`` (or its first ``frames``) into ``out``; per file and array: its hash and sum |a|."""
     from helpers import deep_merge
 
-
-    name, over, frames = CASES[case]
+    name, over, case_frames = CASES[case]
+    frames = frames or case_frames
     fps = snowsim.load_scene(name, over).config["simulation"]["fps"]
     scene = snowsim.load_scene(name, deep_merge(over or {}, {"simulation": {"duration": frames / fps}}))
     snowsim.Simulation(scene).run(out=out, progress=False)
@@ -109,6 +109,46 @@ def test_builtin_scene_frames_unchanged(name, tmp_path):
             assert got[k][1] == pytest.approx(size, rel=1e-3, abs=1e-9), k
 
 
+
+def test_fresh_compilation_matches_cache(tmp_path):
+    """A kernel compiled in this process and the same kernel loaded from Numba's cache give the
+    same bits.  Not a given: with parallel loops and the fast-math flags reassoc and nsz together,
+    Numba 0.68's fresh and cached machine code summed the pairs of the hourglass control and of the
+    sintering force in different orders (``snowsim.physics.FASTMATH``).  A run's bits then depended on
+    whether its kernels had been compiled before: the stored frames above passed or failed with
+    the cache's state, and a resumed run (new process, cached kernels) left the bits of the run it
+    continued (first process, fresh kernels).  Two processes on one empty cache directory: the
+    first compiles every kernel of every case and writes it, the second loads them; one frame of
+    each case (the compilation is most of the time: about 45 s and 10 s on 2 cores)."""
+    import subprocess
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    runs = []
+    for _ in range(2):
+        done = subprocess.run([sys.executable, __file__, "--hashes"], env=env, cwd=Path(__file__).parent,
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+        runs.append(json.loads(done.stdout))
+    assert any((tmp_path / "numba").rglob("*.nbi")), "the first process wrote no cache"
+    for name in CASES:
+        fresh, cached = runs[0][name], runs[1][name]
+        changed = [k for k in fresh if fresh[k] != cached[k]]
+        assert not changed, f"{name}: {len(changed)} arrays differ between fresh and cached kernels: {changed[:5]}"
+
+
+def hashes(names):
+    """Print {case: {array: hash}} of one frame of each of ``names`` as JSON
+    (test_fresh_compilation_matches_cache)."""
+    import numba
+
+    numba.set_num_threads(_threads())
+    out = {}
+    for name in names:
+        with tempfile.TemporaryDirectory() as tmp:
+            out[name] = {k: v[0] for k, v in run_case(name, Path(tmp), frames=1).items()}
+    print(json.dumps(out))
+
+
 def update():
     """Regenerate the stored hashes for this machine and thread count (coarse sums too); the
     regenerated cases' hashes of other machines are dropped (they describe the old arithmetic,
@@ -134,5 +174,7 @@ def update():
 if __name__ == "__main__":
     if "--update" in sys.argv:
         update()
+    elif "--hashes" in sys.argv:
+        hashes([a for a in sys.argv[1:] if a in CASES] or sorted(CASES))
     else:
         print(__doc__)

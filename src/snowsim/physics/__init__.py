@@ -11,11 +11,17 @@ because a serial kernel compiles about three times faster and, at scene sizes,
 runs faster than a parallel launch costs (docs/performance.md).
 """
 
-FASTMATH = {"reassoc", "contract", "arcp", "nsz"}  # a set: Numba accepts no frozenset
+FASTMATH = {"reassoc", "contract", "arcp"}  # a set: Numba accepts no frozenset
 """LLVM fast-math flags of the neighbour-pair kernels that a benchmark showed to gain from them.
 
 reassoc (reorder sums), contract (fused multiply-add), arcp (multiply by a
-reciprocal), nsz (ignore the sign of zero).  Deliberately not ``nnan``/``ninf``:
+reciprocal).  Not nsz (ignore the sign of zero): with reassoc and nsz together,
+Numba 0.68 compiled a parallel loop fresh and loaded the same loop from its cache
+as code that sums the pairs in different orders (the hourglass control and the
+sintering force differed in the last bits), so a run's bits depended on whether
+its kernels had been compiled before; without nsz they agree, and every kernel
+ran within 3 % of its speed with it (interleaved, stomp, 1 thread).
+tests/test_regression.py checks fresh against cached kernels.  Deliberately not ``nnan``/``ninf``:
 a NaN must still propagate so a blown-up run is caught by the step's finiteness
 check.  Results move at the float32 rounding level (relative 1e-7..1e-6).
 Measured per kernel on the stomp scene (docs/performance.md): density 1.4-1.6x,

@@ -13,12 +13,11 @@ inner product, so the operator stays symmetric and dissipative::
 
     f_i = sum_j (P_i + P_j) V_j grad W_ij,    P_i = tau_i M_i^-T
 
-(``stress_divergence_acceleration`` with P in place of tau; P is not
+(``viscosity_herschel_bulkley.tensor_divergence_acceleration``; P is not
 symmetric).  A particle whose M is nearly singular (a few neighbours on one
 side) keeps the plain gradient.
 """
 
-import numpy as np
 from numba import njit, prange
 
 from . import FASTMATH
@@ -102,28 +101,3 @@ def corrected_stress(tau, minv, p):
     """p[i] = tau_i M_i^-T, row-major 3x3 as 9 (tau: xx, yy, zz, xy, xz, yz) [Pa]."""
     for i in prange(tau.shape[0]):
         store_corrected(p, i, minv, tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5])
-
-
-@njit(parallel=True, cache=True, fastmath=FASTMATH)
-def tensor_divergence_acceleration(rho, p, nbr_start, nbr, grad_w, out, f_add=None):
-    """out[i] = sum_j (P_i + P_j) . V_j grad W_ij / rho_i [m/s^2], P row-major 3x3 as 9, plus
-    f_add[i] / rho_i if given (f_add: a force density [N/m^3])."""
-    zero = np.zeros(1, dtype=p.dtype)[0]
-    for i in prange(rho.shape[0]):
-        fx = zero
-        fy = zero
-        fz = zero
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            j = nbr[k]
-            gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]
-            fx += (p[i, 0] + p[j, 0]) * gx + (p[i, 1] + p[j, 1]) * gy + (p[i, 2] + p[j, 2]) * gz
-            fy += (p[i, 3] + p[j, 3]) * gx + (p[i, 4] + p[j, 4]) * gy + (p[i, 5] + p[j, 5]) * gz
-            fz += (p[i, 6] + p[j, 6]) * gx + (p[i, 7] + p[j, 7]) * gy + (p[i, 8] + p[j, 8]) * gz
-        inv = 1.0 / rho[i]
-        if f_add is not None:
-            fx += f_add[i, 0]
-            fy += f_add[i, 1]
-            fz += f_add[i, 2]
-        out[i, 0] = fx * inv
-        out[i, 1] = fy * inv
-        out[i, 2] = fz * inv

@@ -229,18 +229,26 @@ def viscous_stress(gradv, eta, tau):
 
 
 @njit(parallel=True, cache=True)
-def strain_and_stress(gradv, eta, strain, tau):
-    """strain[i] = D_i = G + G^T and tau[i] = eta_i D_i, both (xx, yy, zz, xy, xz, yz) [1/s], [Pa]
-    (``viscous_stress`` plus the strain the hourglass control reads)."""
+def strain_rate(gradv, strain):
+    """strain[i] = D_i = G + G^T as (xx, yy, zz, xy, xz, yz) [1/s] (the hourglass control's input;
+    ``viscous_stress`` is eta times it)."""
     for i in prange(gradv.shape[0]):
         g = gradv[i]
-        e = eta[i]
-        d0, d1, d2 = 2.0 * g[0], 2.0 * g[4], 2.0 * g[8]
-        d3, d4, d5 = g[1] + g[3], g[2] + g[6], g[5] + g[7]
-        strain[i, 0], strain[i, 1], strain[i, 2] = d0, d1, d2
-        strain[i, 3], strain[i, 4], strain[i, 5] = d3, d4, d5
-        tau[i, 0], tau[i, 1], tau[i, 2] = e * d0, e * d1, e * d2
-        tau[i, 3], tau[i, 4], tau[i, 5] = e * d3, e * d4, e * d5
+        strain[i, 0], strain[i, 1], strain[i, 2] = 2.0 * g[0], 2.0 * g[4], 2.0 * g[8]
+        strain[i, 3], strain[i, 4], strain[i, 5] = g[1] + g[3], g[2] + g[6], g[5] + g[7]
+
+
+@njit(inline="always", cache=True)
+def store_acceleration(out, i, rho, fx, fy, fz, f_add):
+    """out[i] = (f + f_add[i]) / rho_i [m/s^2] for the force density f [N/m^3] (f_add None: none)."""
+    if f_add is not None:
+        fx += f_add[i, 0]
+        fy += f_add[i, 1]
+        fz += f_add[i, 2]
+    inv = 1.0 / rho[i]
+    out[i, 0] = fx * inv
+    out[i, 1] = fy * inv
+    out[i, 2] = fz * inv
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
@@ -268,26 +276,36 @@ def stress_divergence_acceleration(rho, tau, nbr_start, nbr, grad_w, out, f_add=
             fx += sxx * gx + sxy * gy + sxz * gz
             fy += sxy * gx + syy * gy + syz * gz
             fz += sxz * gx + syz * gy + szz * gz
-        inv = 1.0 / rho[i]
-        if f_add is not None:
-            fx += f_add[i, 0]
-            fy += f_add[i, 1]
-            fz += f_add[i, 2]
-        out[i, 0] = fx * inv
-        out[i, 1] = fy * inv
-        out[i, 2] = fz * inv
+        store_acceleration(out, i, rho, fx, fy, fz, f_add)
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv, minv=None, x=None, eps2=0.0,
-                         beta=0.0):
+def tensor_divergence_acceleration(rho, p, nbr_start, nbr, grad_w, out, f_add=None):
+    """out[i] = sum_j (P_i + P_j) . V_j grad W_ij / rho_i [m/s^2], P row-major 3x3 as 9 (the corrected
+    stress tau M^-T, ``kernel_correction_bonet1999``), plus f_add[i] / rho_i if given."""
+    zero = np.zeros(1, dtype=p.dtype)[0]
+    for i in prange(rho.shape[0]):
+        fx = zero
+        fy = zero
+        fz = zero
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]
+            fx += (p[i, 0] + p[j, 0]) * gx + (p[i, 1] + p[j, 1]) * gy + (p[i, 2] + p[j, 2]) * gz
+            fy += (p[i, 3] + p[j, 3]) * gx + (p[i, 4] + p[j, 4]) * gy + (p[i, 5] + p[j, 5]) * gz
+            fz += (p[i, 6] + p[j, 6]) * gx + (p[i, 7] + p[j, 7]) * gy + (p[i, 8] + p[j, 8]) * gz
+        store_acceleration(out, i, rho, fx, fy, fz, f_add)
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pinv, minv, x, eps2, beta):
     """pinv[i] = B_i^-1 (xx, xy, xz, yy, yz, zz), B_i the approximate 3x3 diagonal block of the
     implicit operator, for block-Jacobi preconditioning [s/kg]::
 
         B_i = (m_i/dt) C_i + V_i^2 sum_j (eta_i + eta_j) V_j (|g|^2 I + g g^T) / 2
                            - beta 5 V_i sum_j (eta_i + eta_j) (x_ij (x) g_ij) / (r^2 + eps^2)
 
-    g = grad W_ij; with minv (the gradient correction, ``kernel_correction_bonet1999``) g is
+    g = grad W_ij; with minv (the gradient correction, ``kernel_correction_bonet1999``; None: off) g is
     (M_i^-T + M_j^-T) grad W_ij / 2 in the first sum: a particle whose neighbours lie on one side
     has M^-1 up to about 2 along the normal, and the plain block then under-reads its stiffness
     (a whole stomp run: 10.5 -> 9.4 CG iterations per step).  The second sum
@@ -503,8 +521,8 @@ class TwoPassOperator:
         if gradv is None:
             self.gradient(v, nbr_start, nbr, grad_w, self.gradv)
             gradv = self.gradv
-        if self.beta > 0.0:  # the control's pair loop also finishes the corrected stress P
-            strain_and_stress(gradv, eta, self.strain, self.tau)
+        if self.beta > 0.0:  # the control's pair loop builds the stress (tau, or P when corrected)
+            strain_rate(gradv, self.strain)
             hg.hourglass_stress(self._x, eta, v, self.strain, self._held, nbr_start, nbr, grad_w, self.eps2,
                                 self.beta, self.tau, self.f_hg, self.corrected, self.minv, self.pt)
         else:
@@ -513,7 +531,7 @@ class TwoPassOperator:
                 kc.corrected_stress(self.tau, self.minv, self.pt)
         f_hg = self.f_hg if self.beta > 0.0 else None  # the control's direct pair part
         if self.corrected:
-            kc.tensor_divergence_acceleration(rho, self.pt, nbr_start, nbr, grad_w, out, f_hg)
+            tensor_divergence_acceleration(rho, self.pt, nbr_start, nbr, grad_w, out, f_hg)
         else:
             stress_divergence_acceleration(rho, self.tau, nbr_start, nbr, grad_w, out, f_hg)
 

@@ -63,14 +63,14 @@ def hourglass_stress(x, eta, v, strain, held, nbr_start, nbr, grad_w, eps2, beta
     ``k_ij = 5 V_i V_j (eta_i + eta_j) |W'| / (r (r^2 + eps^2))``.  Its force ``-dPhi/dv`` is a direct
     pair part, written here (f_out, a force density [N/m^3]), and a part through G: the stress divergence (the
     gradient's negative adjoint, plain or corrected) of ``-1/2 sum_j beta k_ij q_ij x_ij (x) x_ij / V_i
-    = +1/2 sum_j c_ij x_ij (x) grad_w_ij``, which is added here to tau (in place, (n, 6)), with
-    ``c_ij = 5 beta (eta_i + eta_j) q_ij / (r^2 + eps^2)``.  The operator stays symmetric positive
-    semi-definite (a sum of squares).
+    = +1/2 sum_j c_ij x_ij (x) grad_w_ij``, with ``c_ij = 5 beta (eta_i + eta_j) q_ij / (r^2 + eps^2)``.
+    The operator stays symmetric positive semi-definite (a sum of squares).
 
-    strain: the rate of strain D = G + G^T of the gradient the stress was built from, (xx, yy, zz,
-    xy, xz, yz) as tau (``viscosity_herschel_bulkley.strain_and_stress``); x . G x = x . D x / 2 needs
-    only it.  With ``corrected`` the finished stress is also written as P_i = tau_i M_i^-T to p
-    ((n, 9), ``kernel_correction_bonet1999.corrected_stress`` fused here).
+    strain: the rate of strain D = G + G^T the stress is built from, (xx, yy, zz, xy, xz, yz)
+    (``viscosity_herschel_bulkley.strain_rate``); x . G x = x . D x / 2 needs only it.  The stress
+    written is eta_i D_i plus the control's part through G: to tau ((n, 6), as ``viscous_stress``),
+    or with ``corrected`` as P_i = tau_i M_i^-T to p ((n, 9), ``kernel_correction_bonet1999.corrected_stress``
+    fused here; tau is then not written).
     held (int8, 1: a held particle, ``stages.hold``; None: there are none): pairs with a held
     particle carry no control.  The held particles' extended velocity (``wall_noslip_adami2012``) is
     a mirror of the free flow's kernel average, not its linear continuation, so any gradient's
@@ -79,7 +79,7 @@ def hourglass_stress(x, eta, v, strain, held, nbr_start, nbr, grad_w, eps2, beta
     pairs, 3 % (the profile's RMS error 5.0 -> 2.9 %).
     """
     # constants in the state's precision: with float32 arithmetic and the held test pruned this loop
-    # runs 1.45x faster than in float64 with a run-time held test (1 thread, 2,197 particles, measured)
+    # runs 1.37x faster than in float64 with a run-time held test (1 thread, 2,197 particles, measured)
     k3 = np.zeros(3, dtype=v.dtype)
     k3[0] = 0.25
     k3[1] = 0.5
@@ -123,12 +123,13 @@ def hourglass_stress(x, eta, v, strain, held, nbr_start, nbr, grad_w, eps2, beta
         f_out[i, 1] = cb * fy
         f_out[i, 2] = cb * fz
         h = 0.5 * cb
-        r00 = tau[i, 0] + h * t0
-        r11 = tau[i, 1] + h * t1
-        r22 = tau[i, 2] + h * t2
-        r01 = tau[i, 3] + h * t3
-        r02 = tau[i, 4] + h * t4
-        r12 = tau[i, 5] + h * t5
-        tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5] = r00, r11, r22, r01, r02, r12
+        r00 = ei * s0 + h * t0
+        r11 = ei * s1 + h * t1
+        r22 = ei * s2 + h * t2
+        r01 = ei * s3 + h * t3
+        r02 = ei * s4 + h * t4
+        r12 = ei * s5 + h * t5
         if corrected:
             store_corrected(p, i, minv, r00, r11, r22, r01, r02, r12)
+        else:
+            tau[i, 0], tau[i, 1], tau[i, 2], tau[i, 3], tau[i, 4], tau[i, 5] = r00, r11, r22, r01, r02, r12
