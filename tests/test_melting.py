@@ -397,13 +397,16 @@ def _restamp(first: str, t_refreeze: float = 1.6, settle: float = 0.5, density: 
     same footprint pressed with the iron at 0 °C (no melt), 'fresh' no first stamp.  From 0.45 s
     the air is at -30 °C (strong convection, snow conductivity 1e-3 m^2/s), so the wet layer
     refreezes by ``t_refreeze``.  Then the stamp, parked high above, is put at rest 7 mm above
-    the highest snow under it and released (a ``release`` script phase).  Returns (sink, state)."""
+    the highest snow under it and released (a ``release`` script phase).  The viscosity solve runs to
+    a tolerance of 1e-4: the sinks are a millimetre or less, and the default 1e-3 lets the snow under
+    the load creep by about half of that in 0.5 s (the truncated solve's error, in the smooth modes
+    that CG reduces slowest).  Returns (sink, state)."""
     t_lift, depth = 0.45, 0.1
     iron = [{"start": 0.0, "velocity": [0, 0, -0.1]}, {"start": 0.15}, {"start": t_lift, "velocity": [0, 0, 0.4]},
             {"start": t_lift + 0.3}] if first != "fresh" else [{"start": 0.0}]
     sc = scene_with({"melting": {"enabled": True},
                      "simulation": {"pressure_solver": "implicit", "contact_solver": "implicit", "dt_max": 0.005},
-                     "snow": {"temperature": 0.0, "conductivity": 1e-3},
+                     "snow": {"temperature": 0.0, "conductivity": 1e-3, "viscosity": {"tolerance": 1e-4}},
                      "heat": {"convection": 3e4, "air_temperature_curve": [[t_lift, 0.0], [t_lift + 0.05, -30.0]]},
                      "domain": {"min": [0, 0, 0], "max": [0.12, 0.12, 0.3]},
                      "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.12, 0.12, depth]}],
@@ -435,9 +438,9 @@ def test_a_refrozen_footprint_deforms_less_under_the_same_second_stamp():
     bearing capacity of fresh snow (Prandtl-Skempton: about 6 tau_0 under a square footing): it
     sinks into fresh snow until the snow under it is compacted; a footprint, compacted already,
     bears it better; a footprint that melted and refroze (refrozen fraction r up to 0.6 in its floor
-    and walls, 1 + 3 r times the yield stress) better still.  Measured after 0.5 s: 13.6 mm fresh,
-    5.2 mm dry footprint, 1.0 mm refrozen footprint (at 2.35 kPa 37.3, 24.9, 17.5 mm: the order
-    holds with the load)."""
+    and walls, 1 + 3 r times the yield stress) better still.  Measured after 0.5 s: 1.14 mm fresh,
+    0.33 mm dry footprint, 0.09 mm refrozen footprint (viscosity tolerance 1e-4; at 1e-5 1.11, 0.35,
+    0.18 mm; at the default 1e-3 1.29, 0.99, 0.75 mm, the order kept but within the solve's creep)."""
     sink = {}
     for first in ("warm", "cold", "fresh"):
         sink[first], st = _restamp(first)

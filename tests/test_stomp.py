@@ -143,8 +143,8 @@ def wet_stomp_run(tmp_path_factory):
 def test_wet_stomp_carries_more_snow_on_the_sole_than_stomp(stomp_run, wet_stomp_run):
     """At 0 °C under a +30 °C sole a film melts (melting.enabled): capillary bonds (up to 3x the dry
     sintering, docs/physics.md#wet-snow) hold more snow on the lifted sole than in ``stomp`` (-1 °C,
-    dry), over the whole time it is held up (0.85-1.1 s).  Measured: 26.9 g at most in stomp,
-    54.7 g in wet-stomp."""
+    dry), over the whole time it is held up (0.85-1.1 s).  Measured: 20.6 g at most in
+    stomp, 32.1 g at least in wet-stomp (1.56x)."""
     dry, wet = read_metrics(stomp_run / "metrics.csv"), read_metrics(wet_stomp_run / "metrics.csv")
     held = lambda m: (m["time"] > LIFT_END) & (m["time"] < 1.1)  # noqa: E731
     assert wet["attached_mass[shoe]"][held(wet)].min() > 1.3 * dry["attached_mass[shoe]"][held(dry)].max()

@@ -303,26 +303,43 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
     implicit operator, for block-Jacobi preconditioning [s/kg]::
 
         B_i = (m_i/dt) C_i + V_i^2 sum_j (eta_i + eta_j) V_j (|g|^2 I + g g^T) / 2
-                           - beta 5 V_i sum_j (eta_i + eta_j) (x_ij (x) g_ij) / (r^2 + eps^2)
+                           + V_i eta_i (|s|^2 I + s s^T)
+                           - beta 5 V_i sum_j (eta_i + eta_j) phi_ij^2 (x_ij (x) g_ij) / (r^2 + eps^2)
 
-    g = grad W_ij; with minv (the gradient correction, ``kernel_correction_bonet1999``; None: off) g is
-    (M_i^-T + M_j^-T) grad W_ij / 2 in the first sum: a particle whose neighbours lie on one side
-    has M^-1 up to about 2 along the normal, and the plain block then under-reads its stiffness
-    (a whole stomp run: 10.5 -> 9.4 CG iterations per step).  The second sum
-    is the direct pair part of the hourglass control of strength beta
-    (``viscosity_hourglass_ganzenmuller2015``; x: positions, needed when beta > 0; its part through
-    the gradient is left out); x_ij (x) grad W_ij is symmetric negative semi-definite (grad W_ij =
-    W'(r) x_ij / r, W' <= 0).  C_i = I, or the contact matrix ac[i] with ``use_ac``.
+    g = grad W_ij, s = sum_j V_j grad W_ij.  The first sum is the path v_i -> G_j -> tau_j -> f_i
+    (eta_j symmetrised); the s term the path v_i -> G_i -> tau_i -> f_i, 0 where the neighbourhood
+    is symmetric and the largest part of the block at a free surface, where the first sum alone
+    read 0.15-0.35 of the exact block.  With minv (the gradient correction,
+    ``kernel_correction_bonet1999``; None: off) g is (M_i^-T + M_j^-T) grad W_ij / 2 in the first
+    sum and s is M_i^-T s.  The last sum is the hourglass control of strength beta
+    (``viscosity_hourglass_ganzenmuller2015``; x: positions): its direct pair part (x_ij (x) grad W_ij
+    is symmetric negative semi-definite, grad W_ij = W'(r) x_ij / r, W' <= 0) times phi_ij^2, with
 
-    The first sum's trace / 3 is the scalar Jacobi diagonal used before (m_i/dt + V_i^2 sum_j
-    (eta_i + eta_j) (2/3) |grad W_ij|^2 V_j); unlike it the block keeps the direction of a
-    contact's stiffness (a particle pressed on a wall is stiff along the normal only), which a
-    scalar preconditioner averages away (stomp with the implicit contacts: 10.6 -> 6.6 CG
-    iterations per step).
+        phi_ij = 1 + (s . x_ij + V_i grad W_ij . x_ij) / 2,
+
+    the derivative of its pair residual q_ij along x_ij once the gradients' own dependence on v_i
+    is counted (q_ij subtracts the part of v_ij . x_ij that G_i and G_j predict, and both hold v_i);
+    the pairs of other particles whose gradients hold v_i are left out.  Against the exact blocks
+    (the operator applied to unit vectors; stomp after the knock, 4,383 particles) the trace reads
+    0.96-1.09 of exact for 98 % of the particles, where the direct part alone read 1.12-1.32 and
+    the surface 0.49; a solve from v* then took 28 CG iterations instead of 44 (exact blocks: 25)
+    to the same error against a tight solution.  C_i = I, or the contact matrix ac[i] with
+    ``use_ac``.  A block, unlike the scalar Jacobi diagonal used before, keeps the direction of a
+    contact's stiffness (a particle pressed on a wall is stiff along the normal only: stomp with
+    the implicit contacts, 10.6 -> 6.6 CG iterations per step).
     """
     for i in prange(m.shape[0]):
         b0, b1, b2, b3, b4, b5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         vi = m[i] / rho[i]
+        sx, sy, sz = 0.0, 0.0, 0.0  # s = sum_j V_j grad W_ij
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            sx += grad_w[k, 0]
+            sy += grad_w[k, 1]
+            sz += grad_w[k, 2]
+        if minv is not None:  # M_i^-T s
+            sx, sy, sz = (minv[i, 0] * sx + minv[i, 3] * sy + minv[i, 6] * sz,
+                          minv[i, 1] * sx + minv[i, 4] * sy + minv[i, 7] * sz,
+                          minv[i, 2] * sx + minv[i, 5] * sy + minv[i, 8] * sz)
         f_pair = -beta * XI_HALF / (0.5 * vi)  # the pair part, scaled as the first sum (times 0.5 vi^2 below)
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
@@ -332,7 +349,9 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
                 dx = x[i, 0] - x[j, 0]
                 dy = x[i, 1] - x[j, 1]
                 dz = x[i, 2] - x[j, 2]
-                cp = f_pair * e / (dx * dx + dy * dy + dz * dz + eps2)
+                phi = 1.0 + 0.5 * (sx * dx + sy * dy + sz * dz
+                                   + vi * rho[j] / m[j] * (gx * dx + gy * dy + gz * dz))
+                cp = f_pair * e * phi * phi / (dx * dx + dy * dy + dz * dz + eps2)
                 b0 += cp * dx * gx
                 b1 += cp * dx * gy
                 b2 += cp * dx * gz
@@ -349,6 +368,14 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
             b3 += c * (g2 + gy * gy)
             b4 += c * gy * gz
             b5 += c * (g2 + gz * gz)
+        cs = 2.0 * eta[i] / vi  # the s term, scaled as the sums (times 0.5 vi^2 below)
+        s2 = sx * sx + sy * sy + sz * sz
+        b0 += cs * (s2 + sx * sx)
+        b1 += cs * sx * sy
+        b2 += cs * sx * sz
+        b3 += cs * (s2 + sy * sy)
+        b4 += cs * sy * sz
+        b5 += cs * (s2 + sz * sz)
         f = 0.5 * vi * vi
         a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, m[i] / dt, use_ac)
         a0 += f * b0
