@@ -140,7 +140,8 @@ def test_bingham_cube_on_a_frictionless_floor_stops_within_the_force_balance(mak
     """The cube's base yields (rho g H > sqrt(3) tau_0) and it must stop: at 1,000 particles, after
     0.8 s, at rest and slumped no further than the force balance allows (10 % margin).  Measured with
     the default operator 0.008 H; it rises with the resolution (0.012 / 0.019 / 0.032 H at 4,096 /
-    8,000 / 15,625 particles: a creep after 0.1 s that is not understood, docs/physics.md#yield-check),
+    8,000 / 15,625 particles: a creep after 0.1 s, the regularisation's plateau viscosity tau_0 m,
+    growing with the resolution for a reason not yet found, docs/physics.md#yield-check),
     so the lower side of the range is asserted at 15,625 only (slow test below).  With the paper's
     operator 0.035 H at 1,000 and 0.09-0.16 H from 4,096 on (past the bound), and with each particle's
     own gradient 0.30 H at 4,096."""
