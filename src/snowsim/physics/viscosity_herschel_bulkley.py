@@ -322,21 +322,26 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
     the pairs of other particles whose gradients hold v_i are left out.  Against the exact blocks
     (the operator applied to unit vectors; stomp after the knock, 4,383 particles) the trace reads
     0.96-1.09 of exact for 98 % of the particles, where the direct part alone read 1.12-1.32 and
-    the surface 0.49; a solve from v* then took 28 CG iterations instead of 44 (exact blocks: 25)
-    to the same error against a tight solution.  C_i = I, or the contact matrix ac[i] with
-    ``use_ac``.  A block, unlike the scalar Jacobi diagonal used before, keeps the direction of a
-    contact's stiffness (a particle pressed on a wall is stiff along the normal only: stomp with
-    the implicit contacts, 10.6 -> 6.6 CG iterations per step).
+    the surface 0.49; a solve from v* then took 26 CG iterations instead of 44 (exact blocks: 25)
+    to the same error against a tight solution (``benchmarks/preconditioner_check.py``).  The s
+    term is added only with the control (beta > 0).  With the paper's operator, whose layer zigzag
+    has no stiffness, it raised a whole heat-drop run's CG iterations per step from 4.59 to 5.62
+    (stomp: 7.41, against 6.37 before); with the control, phi^2 without the s term gave 6.09 in
+    heat-drop against 4.81 with both and 4.99 with neither (stomp 9.06, 8.01, 10.09).  C_i = I,
+    or the contact matrix ac[i] with ``use_ac``.  A block, unlike the scalar Jacobi diagonal used
+    before, keeps the direction of a contact's stiffness (a particle pressed on a wall is stiff
+    along the normal only: stomp with the implicit contacts, 10.6 -> 6.6 CG iterations per step).
     """
     for i in prange(m.shape[0]):
         b0, b1, b2, b3, b4, b5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         vi = m[i] / rho[i]
-        sx, sy, sz = 0.0, 0.0, 0.0  # s = sum_j V_j grad W_ij
-        for k in range(nbr_start[i], nbr_start[i + 1]):
-            sx += grad_w[k, 0]
-            sy += grad_w[k, 1]
-            sz += grad_w[k, 2]
-        if minv is not None:  # M_i^-T s
+        sx, sy, sz = 0.0, 0.0, 0.0  # s = sum_j V_j grad W_ij (with the control only, see above)
+        if beta > 0.0:
+            for k in range(nbr_start[i], nbr_start[i + 1]):
+                sx += grad_w[k, 0]
+                sy += grad_w[k, 1]
+                sz += grad_w[k, 2]
+        if beta > 0.0 and minv is not None:  # M_i^-T s
             sx, sy, sz = (minv[i, 0] * sx + minv[i, 3] * sy + minv[i, 6] * sz,
                           minv[i, 1] * sx + minv[i, 4] * sy + minv[i, 7] * sz,
                           minv[i, 2] * sx + minv[i, 5] * sy + minv[i, 8] * sz)
