@@ -63,12 +63,21 @@ def _capture(scene, at):
     return seen["solver"], seen["args"], seen["a_prev"]
 
 
+SYM6 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+"""The (n, 6) symmetric layout of ``pinv``: xx, xy, xz, yy, yz, zz."""
+
+
 def _blocks6(p6):
-    """(n, 6) symmetric (xx, xy, xz, yy, yz, zz) -> (n, 3, 3)."""
+    """(n, 6) symmetric -> (n, 3, 3)."""
     out = np.zeros((p6.shape[0], 3, 3))
-    for a, b, k in ((0, 0, 0), (0, 1, 1), (0, 2, 2), (1, 1, 3), (1, 2, 4), (2, 2, 5)):
+    for k, (a, b) in enumerate(SYM6):
         out[:, a, b] = out[:, b, a] = p6[:, k]
     return out
+
+
+def _sym6(blocks):
+    """(n, 3, 3) symmetric -> (n, 6)."""
+    return np.stack([blocks[:, a, b] for a, b in SYM6], 1)
 
 
 def main():
@@ -108,8 +117,7 @@ def main():
 
     _, ref = solve(False, 1e-7)
     free = solver._given == 0
-    kernel_blocks = _blocks6(solver.pinv.astype(np.float64))
-    kernel_blocks = np.linalg.inv(kernel_blocks)
+    kernel_blocks = np.linalg.inv(_blocks6(solver.pinv.astype(np.float64)))
     exact = np.zeros((n, 3, 3))
     e = np.zeros_like(v_star)
     out = np.zeros_like(v_star)
@@ -126,8 +134,7 @@ def main():
     print(f"{a.scene} at t = {a.at} s: {int(free.sum())} free of {n} particles, dt = {dt * 1e3:.3f} ms")
     print("  trace(kernel block) / trace(exact block), quantiles "
           f"{'/'.join(map(str, q))} %: {np.round(np.percentile(ratio, q), 3).tolist()}")
-    inv = np.linalg.inv(exact)
-    exact6 = np.stack([inv[:, 0, 0], inv[:, 0, 1], inv[:, 0, 2], inv[:, 1, 1], inv[:, 1, 2], inv[:, 2, 2]], 1)
+    exact6 = _sym6(np.linalg.inv(exact))
     d0 = np.linalg.norm((v_star - ref)[free].astype(np.float64))
     if a_prev is not None:
         _, u = solve(True, max_iter=0)

@@ -109,7 +109,6 @@ def test_builtin_scene_frames_unchanged(name, tmp_path):
             assert got[k][1] == pytest.approx(size, rel=1e-3, abs=1e-9), k
 
 
-
 def test_fresh_compilation_matches_cache(tmp_path):
     """A kernel compiled in this process and the same kernel loaded from Numba's cache give the
     same bits.  Not a given: with parallel loops and the fast-math flags reassoc and nsz together,

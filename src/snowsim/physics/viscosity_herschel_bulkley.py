@@ -341,10 +341,10 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
                 sx += grad_w[k, 0]
                 sy += grad_w[k, 1]
                 sz += grad_w[k, 2]
-        if beta > 0.0 and minv is not None:  # M_i^-T s
-            sx, sy, sz = (minv[i, 0] * sx + minv[i, 3] * sy + minv[i, 6] * sz,
-                          minv[i, 1] * sx + minv[i, 4] * sy + minv[i, 7] * sz,
-                          minv[i, 2] * sx + minv[i, 5] * sy + minv[i, 8] * sz)
+            if minv is not None:  # M_i^-T s
+                sx, sy, sz = (minv[i, 0] * sx + minv[i, 3] * sy + minv[i, 6] * sz,
+                              minv[i, 1] * sx + minv[i, 4] * sy + minv[i, 7] * sz,
+                              minv[i, 2] * sx + minv[i, 5] * sy + minv[i, 8] * sz)
         f_pair = -beta * XI_HALF / (0.5 * vi)  # the pair part, scaled as the first sum (times 0.5 vi^2 below)
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
@@ -373,14 +373,15 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
             b3 += c * (g2 + gy * gy)
             b4 += c * gy * gz
             b5 += c * (g2 + gz * gz)
-        cs = 2.0 * eta[i] / vi  # the s term, scaled as the sums (times 0.5 vi^2 below)
-        s2 = sx * sx + sy * sy + sz * sz
-        b0 += cs * (s2 + sx * sx)
-        b1 += cs * sx * sy
-        b2 += cs * sx * sz
-        b3 += cs * (s2 + sy * sy)
-        b4 += cs * sy * sz
-        b5 += cs * (s2 + sz * sz)
+        if beta > 0.0:  # the s term, scaled as the sums (times 0.5 vi^2 below)
+            cs = 2.0 * eta[i] / vi
+            s2 = sx * sx + sy * sy + sz * sz
+            b0 += cs * (s2 + sx * sx)
+            b1 += cs * sx * sy
+            b2 += cs * sx * sz
+            b3 += cs * (s2 + sy * sy)
+            b4 += cs * sy * sz
+            b5 += cs * (s2 + sz * sz)
         f = 0.5 * vi * vi
         a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, m[i] / dt, use_ac)
         a0 += f * b0
