@@ -10,8 +10,7 @@ frame times clip steps, as in ``snowsim run``) and prints one JSON line: the fir
 centre height [cm], the snow's mean temperature [°C], the count of snow particles attached to
 each body at the frame nearest ``--attached-at`` (the adhesion metric of ``snowsim run``), the
 steps, the CG iterations, eta updates and pressure sweeps per step, which limit set the steps,
-and the wall time. docs/performance.md, *The time step is bound by accuracy*, was measured
-with it.
+and the wall time. docs/performance.md, *What bounds the time step*, was measured with it.
 """
 
 from __future__ import annotations
@@ -25,18 +24,21 @@ import snowsim
 from snowsim.metrics import AdhesionMetrics
 
 
-def one_run(scene: str, courant: float, fps: float, until: float, attached_at: float, override: dict) -> dict:
+def one_run(scene: str, courant: float, fps: float, until: float, attached_at: float, override: dict,
+            rest_from: float) -> dict:
     ov = copy.deepcopy(override)
     ov.setdefault("simulation", {})["implicit_courant"] = courant
     sim = snowsim.Simulation(snowsim.load_scene(scene, ov))
     st = sim.state
     names = list(st.bodies.names)
     metrics = AdhesionMetrics(sim.model.metrics, names)
-    attached, k = None, 0
+    attached, k, heights = None, 0, []
     t0 = time.perf_counter()
     while st.time < until - 1e-9:
         k += 1
         sim.advance(min(k / fps, until) - st.time)
+        if names and st.time >= rest_from - 1e-9:
+            heights.append(float(st.bodies.X[0, 2]))
         if attached is None and st.time >= attached_at - 0.5 / fps:
             row = metrics.measure(st, k)
             attached = {b: int(row[f"attached_count[{b}]"]) for b in names}
@@ -44,6 +46,7 @@ def one_run(scene: str, courant: float, fps: float, until: float, attached_at: f
     s = sim.stats
     return {"scene": scene, "courant": courant, "fps": fps, "until_s": until, "override": override,
             "body_z_cm": round(float(st.bodies.X[0, 2]) * 100.0, 3) if names else None,
+            f"body_z_mean_from_{rest_from:g}_s_cm": round(sum(heights) / len(heights) * 100.0, 4) if heights else None,
             "snow_T_mean_C": round(float(st.T[st.body < 0].mean()), 4),
             f"attached_at_{attached_at:g}_s": attached, "steps": s.steps,
             "cg_per_step": round(s.cg_iterations / s.steps, 2),
@@ -60,10 +63,12 @@ def main():
     ap.add_argument("--until", type=float, default=2.0, help="simulated seconds")
     ap.add_argument("--attached-at", type=float, default=0.9, help="when to count the attached snow [s]")
     ap.add_argument("--override", type=json.loads, default={}, help="scene keys to merge (JSON)")
+    ap.add_argument("--rest-from", type=float, default=1.0,
+                    help="the first body's mean height over the frames from this time on [s] (at rest)")
     a = ap.parse_args()
     for c in a.courant:
         for fps in a.fps:
-            print(json.dumps(one_run(a.scene, c, fps, a.until, a.attached_at, a.override)), flush=True)
+            print(json.dumps(one_run(a.scene, c, fps, a.until, a.attached_at, a.override, a.rest_from)), flush=True)
 
 
 if __name__ == "__main__":

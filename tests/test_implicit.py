@@ -322,11 +322,12 @@ def test_carried_eta_travels_with_its_particle_and_is_the_yield_law_of_its_veloc
     (instead of one more velocity-gradient pass).  It must move with its particle through the cell
     reorder, and it must be the yield law of the velocity it goes with: the stress eta gamma it gives
     within 2 % of tau_0 of the one from eta recomputed from that velocity (the solve's tolerance plus
-    one step's motion of the particles), here during the box's impact (heat-drop at 0.12 s)."""
+    one step's motion of the particles), here during the box's impact (heat-drop at 0.09 s, the box
+    slowed from 0.8 to 0.5 m/s)."""
     from snowsim.physics.viscosity_herschel_bulkley import velocity_gradient
 
     sim = snowsim.Simulation("heat-drop")
-    sim.advance(0.12)
+    sim.advance(0.09)
     st, visc = sim.state, sim.model.viscosity
     assert st.eta_of_v and st.specs["eta"].follows_sort
     # any permutation (a random one here) moves eta with the rest of the particle's state

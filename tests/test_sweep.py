@@ -135,14 +135,15 @@ def test_sweep_equals_runs_one_by_one(small, tmp_path):
 
 
 def test_failed_point_is_recorded_and_others_complete(small, tmp_path, cluster):
-    """A box thrown down at 10 km/s leaves the domain within a step (SimulationError): that point is
-    failed with the reason, the other completes; a re-run re-runs only the failed one."""
+    """A box thrown down at 10 km/s would need steps below dt_min to meet the snow (the approach
+    limit; SimulationError): that point is failed with the reason, the other completes; a re-run
+    re-runs only the failed one."""
     lc, client = cluster
     out = tmp_path / "sweep"
     rows = snowsim.sweep(str(small), {"bodies[0].velocity[2]": [-1.0, -1e4]}, out, scheduler=lc.scheduler_address,
                          frames=False, progress=False)
     assert [r["status"] for r in rows] == ["completed", "failed"]
-    assert "domain" in rows[1]["reason"], rows[1]["reason"]
+    assert "limited by approach" in rows[1]["reason"] and "dt_min" in rows[1]["reason"], rows[1]["reason"]
     assert not (out / "runs" / rows[0]["point"] / "frames").exists()  # --no-frames
     failed_summary = json.loads((out / "runs" / rows[1]["point"] / "summary.json").read_text())
     assert failed_summary["status"] == "failed"

@@ -114,6 +114,12 @@ SIMULATION = Section(
         # binds first in both paper scenes (docs/performance.md: 1.29x fewer steps, metrics within the
         # spread of a half-step run)
         "contact_factor": Field("float", 0.5, "Contact limit: dt <= contact_factor * sqrt(m / k_r) of the wall springs.", "", lo=0.0, hi=1.0, lo_open=True),
+        # approach limit (a contact Courant condition): a step closes no snow-object pair by more than its gap
+        # and approach_factor of its contact distance d, dt <= (max(gap, 0) + approach_factor d) / closing
+        # speed. The contacts and the solves after them see the start-of-step contact set: at 3 ms the hot
+        # box's impact sank it 1 mm deeper, and the stomp's knock threw off snow that at 0.75 ms stays
+        # on the sole (docs/physics.md#contact-approach). 0 turns the limit off.
+        "approach_factor": Field("float", 0.02, "Approach limit: dt <= (max(gap, 0) + approach_factor * d) / closing speed over the snow-object pairs (d the contact distance); 0 turns it off.", "", lo=0.0, hi=10.0),
         # time integration of the pressure (same equation of state): "explicit" (symplectic Euler, dt bound
         # by the sound speed) or "implicit" (backward Euler, pressure_implicit_euler; dt bound by |v| only)
         "pressure_solver": Field("choice", "explicit", "'explicit': pressure from the start-of-step density, dt <= cfl * h / (c + |v|max); 'implicit': backward Euler (relaxed Jacobi, pressure_implicit_euler), dt <= cfl * spacing / |v|max and implicit_courant * h / c.", choices=("explicit", "implicit")),

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..physics.contact_implicit_bell2005 import implicit_contact_reaction, implicit_contact_velocity
-from ..physics.coupling_bell2005 import coupling_forces
+from ..physics.coupling_bell2005 import approach_time, coupling_forces
 from ..physics.integrator_symplectic_euler import add_into
 from ..physics.walls_bell2005 import wall_contact_acceleration
 from ..state import FieldSpec
@@ -40,7 +40,8 @@ class ContactParams:
     radius: contact radius s/2 of dry snow and objects [m] (each particle's: the ``radius`` field);
     k_r: spring stiffness domain.wall.stiffness * s [N/m]; zeta, zeta_t: normal and tangential
     damping ratios; wall_friction: Coulomb coefficient of the walls (a pair takes the larger of its
-    particles' ``friction``); contact_factor: explicit step bound as a fraction of sqrt(m / k_r).
+    particles' ``friction``); contact_factor: explicit step bound as a fraction of sqrt(m / k_r);
+    approach_factor: the approach limit's fraction of a pair's contact distance (0: no limit).
     """
 
     radius: float
@@ -49,13 +50,15 @@ class ContactParams:
     zeta_t: float
     wall_friction: float
     contact_factor: float
+    approach_factor: float
 
     @classmethod
     def from_config(cls, c: dict, sph: SPHParams) -> ContactParams:
         wall = c["domain"]["wall"]
         return cls(radius=sph.radius, k_r=wall["stiffness"] * sph.spacing, zeta=wall["damping_ratio"],
                    zeta_t=wall["tangential_damping_ratio"], wall_friction=wall["friction"],
-                   contact_factor=c["simulation"]["contact_factor"])
+                   contact_factor=c["simulation"]["contact_factor"],
+                   approach_factor=c["simulation"]["approach_factor"])
 
 
 class ImplicitContactBuffers:
@@ -117,7 +120,8 @@ class WallContacts(Stage):
 
 class PairContacts(Stage):
     """Snow-object contact forces (``coupling_bell2005``): snow rows into ``acc`` or the implicit
-    contacts' buffer, the force on object particles into step.object_force."""
+    contacts' buffer, the force on object particles into step.object_force.  Limit: the approach
+    of snow-object pairs (``approach``)."""
 
     name = "pair_contacts"
     fields = (FRICTION, RADIUS)
@@ -128,12 +132,22 @@ class PairContacts(Stage):
 
     def allocate(self, n, real):
         self._force_obj = np.zeros((n, 3), dtype=real)
+        self._t_approach = np.zeros(n)
 
     def apply(self, state, step: StepData):
         c = self.c
         coupling_forces(state.x, state.v, state.m, state.phase, state.friction, step.nbr_start, step.nbr, state.radius,
                         c.k_r, c.zeta, c.zeta_t, self._target(state), self._force_obj)
         step.object_force = self._force_obj
+
+    def limits(self, state, step):
+        """The approach limit (``coupling_bell2005.approach_time``): no snow-object pair closes by
+        more than its gap and approach_factor of its contact distance in one step."""
+        f = self.c.approach_factor
+        if f <= 0.0:
+            return ()
+        approach_time(state.x, state.v, state.phase, step.nbr_start, step.nbr, state.radius, f, self._t_approach)
+        return (("approach", float(self._t_approach.min())),)
 
 
 class ImplicitContactSolve(Stage):
