@@ -37,7 +37,9 @@ SOLVE_ARGS = ("m", "rho", "eta", "nbr_start", "nbr", "grad_w", "dt", "v_star", "
 
 
 def _capture(scene, at):
-    """(solver, arguments by name, a copy of the warm start) of the first solve at or after ``at``."""
+    """(solver, arguments by name, a copy of the warm start) of the first solve at or after ``at``,
+    the solver's operator bound again to that step (copies of its positions, correction matrices and
+    held particles: the run goes on to the end of its 5 ms chunk, which moves and rebinds them)."""
     seen = {}
     original = hb.ImplicitViscosity.solve
 
@@ -45,8 +47,10 @@ def _capture(scene, at):
         named = dict(zip(SOLVE_ARGS, args, strict=False), **kw)
         if not seen and clock[0] >= at - 1e-12:
             a_prev = named.get("a_prev")
+            op = self.op  # its binding to this step (the run goes on to the chunk's end and rebinds it)
             seen.update(solver=self, args={k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in named.items()},
-                        a_prev=None if a_prev is None else a_prev.copy())
+                        a_prev=None if a_prev is None else a_prev.copy(), x=op._x.copy(), minv=op.minv.copy(),
+                        held=None if op._held is None else op._held.copy())
         return original(self, *args, **kw)
 
     clock = [0.0]
@@ -60,6 +64,9 @@ def _capture(scene, at):
         hb.ImplicitViscosity.solve = original
     if not seen:
         raise SystemExit(f"no implicit viscosity solve at or after {at} s")
+    op = seen["solver"].op  # bound again to the captured step's positions and correction matrices
+    op._x, op._held = seen["x"], seen["held"]
+    op.minv[:] = seen["minv"]
     return seen["solver"], seen["args"], seen["a_prev"]
 
 
