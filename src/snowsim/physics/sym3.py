@@ -49,3 +49,12 @@ def scaled_or_identity(ac, i, md, use_ac):
     if use_ac:
         return md * ac[i, 0], md * ac[i, 1], md * ac[i, 2], md * ac[i, 3], md * ac[i, 4], md * ac[i, 5]
     return md, 0.0 * md, 0.0 * md, md, 0.0 * md, md
+
+
+@njit(inline="always", cache=True)
+def add_isotropic_outer(b0, b1, b2, b3, b4, b5, c, x, y, z):
+    """(b0..b5) + c (|w|^2 I + w w^T) for w = (x, y, z): the diagonal block that a velocity gradient's
+    stress tau = eta (G + G^T) gives through one gradient weight w (``block_preconditioner``)."""
+    w2 = x * x + y * y + z * z
+    return (b0 + c * (w2 + x * x), b1 + c * x * y, b2 + c * x * z,
+            b3 + c * (w2 + y * y), b4 + c * y * z, b5 + c * (w2 + z * z))

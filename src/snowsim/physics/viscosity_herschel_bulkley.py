@@ -46,7 +46,7 @@ from . import FASTMATH
 from . import kernel_correction_bonet1999 as kc
 from . import viscosity_hourglass_ganzenmuller2015 as hg
 from .integrator_symplectic_euler import dirichlet_rows, zero_rows
-from .sym3 import scaled_or_identity, store6, sym3_apply, sym3_inverse
+from .sym3 import add_isotropic_outer, scaled_or_identity, store6, sym3_apply, sym3_inverse
 from .viscosity_hourglass_ganzenmuller2015 import XI_HALF
 
 GAMMA_FLOOR = 1e-12
@@ -366,22 +366,9 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
             if minv is not None:
                 gx, gy, gz = kc.pair_corrected_gradient(minv, i, j, gx, gy, gz)
             c = e * rho[j] / m[j]  # (eta_i + eta_j) / V_j, times V_j^2 |grad W|^2 below
-            g2 = gx * gx + gy * gy + gz * gz
-            b0 += c * (g2 + gx * gx)
-            b1 += c * gx * gy
-            b2 += c * gx * gz
-            b3 += c * (g2 + gy * gy)
-            b4 += c * gy * gz
-            b5 += c * (g2 + gz * gz)
+            b0, b1, b2, b3, b4, b5 = add_isotropic_outer(b0, b1, b2, b3, b4, b5, c, gx, gy, gz)
         if beta > 0.0:  # the s term, scaled as the sums (times 0.5 vi^2 below)
-            cs = 2.0 * eta[i] / vi
-            s2 = sx * sx + sy * sy + sz * sz
-            b0 += cs * (s2 + sx * sx)
-            b1 += cs * sx * sy
-            b2 += cs * sx * sz
-            b3 += cs * (s2 + sy * sy)
-            b4 += cs * sy * sz
-            b5 += cs * (s2 + sz * sz)
+            b0, b1, b2, b3, b4, b5 = add_isotropic_outer(b0, b1, b2, b3, b4, b5, 2.0 * eta[i] / vi, sx, sy, sz)
         f = 0.5 * vi * vi
         a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, m[i] / dt, use_ac)
         a0 += f * b0
