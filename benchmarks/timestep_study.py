@@ -8,7 +8,7 @@ For each Courant number (``simulation.implicit_courant``, the step bound ``C h /
 rate, one fresh simulation runs to ``--until`` simulated seconds in frame-sized advances (the
 frame times clip steps, as in ``snowsim run``) and prints one JSON line: the first body's
 centre height [cm], the snow's mean temperature [°C], the count of snow particles attached to
-each body at the frame nearest ``--attached-at`` (the adhesion metric of ``snowsim run``), the
+each body at the frame nearest ``--attached-at`` and at the end (the adhesion metric of ``snowsim run``), the
 steps, the CG iterations, eta updates and pressure sweeps per step, which limit set the steps,
 and the wall time. docs/performance.md, *What bounds the time step*, was measured with it.
 """
@@ -43,12 +43,14 @@ def one_run(scene: str, courant: float, fps: float, until: float, attached_at: f
             row = metrics.measure(st, k)
             attached = {b: int(row[f"attached_count[{b}]"]) for b in names}
     wall = time.perf_counter() - t0
+    end = metrics.measure(st, k + 1) if names else {}
     s = sim.stats
     return {"scene": scene, "courant": courant, "fps": fps, "until_s": until, "override": override,
             "body_z_cm": round(float(st.bodies.X[0, 2]) * 100.0, 3) if names else None,
             f"body_z_mean_from_{rest_from:g}_s_cm": round(sum(heights) / len(heights) * 100.0, 4) if heights else None,
             "snow_T_mean_C": round(float(st.T[st.body < 0].mean()), 4),
-            f"attached_at_{attached_at:g}_s": attached, "steps": s.steps,
+            f"attached_at_{attached_at:g}_s": attached,
+            "attached_at_end": {b: int(end[f"attached_count[{b}]"]) for b in names}, "steps": s.steps,
             "cg_per_step": round(s.cg_iterations / s.steps, 2),
             "eta_updates_per_step": round(s.eta_updates / s.steps, 2),
             "pressure_sweeps_per_step": round(s.pressure_iterations / s.steps, 2),

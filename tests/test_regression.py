@@ -7,12 +7,18 @@ every frame file and of ``metrics.csv``, keyed by the host CPU (``llvmlite``'s
 name for it), the Numba thread count and threading layer: the neighbour-pair
 kernels use fast-math reassociation and parallel reductions, so the last bits
 depend on all three.  On a machine or thread count with no stored hashes the frames are
-compared with coarse checksums instead (sum of |a| per array, relative 1e-3:
-a few frames of float32 arithmetic done in another order move them by about
-1e-6), which still catches a changed force or step.
+compared with coarse checksums instead (sum of |a| per array, relative 1e-3) of
+the arrays that rounding in another order barely moves (``ROBUST``: positions,
+densities, temperatures, the bodies' poses), which still catches a changed force
+or step.  Velocities and pressures are not compared there: measured between two
+CPUs (znver1 against the rocketlake sums stored), heat-drop's snow velocities
+differed by 3 % and its box's angular velocity by 78 % four frames after the
+impact, and snow-block's velocities by 9 % in three frames, while x, rho and T
+stayed within 1e-4.
 
 After a change that is *meant* to alter results, regenerate (and say why in
-the commit):  ``python tests/test_regression.py --update [CASE ...]``.
+the commit):  ``python tests/test_regression.py --update [CASE ...]``; on another
+machine with unchanged arithmetic, ``--add-hashes [CASE ...]`` stores its hashes too.
 """
 
 from __future__ import annotations
@@ -45,6 +51,9 @@ CASES = {
         "integration": "explicit", "max_viscosity": 300.0}}}, 1),
 }
 """Case -> (built-in scene, overrides, frames run)."""
+
+ROBUST = ("x", "rho", "T", "body_position", "body_orientation", "time", "frame", "body", "material")
+"""The arrays the coarse checksums compare (those within 1e-4 between CPUs, see above)."""
 
 THREADS = 2
 """Numba threads of the run (the fewest of this and the machine's)."""
@@ -104,9 +113,10 @@ def test_builtin_scene_frames_unchanged(name, tmp_path):
     if exact is not None:
         changed = [k for k in exact if exact[k] != got[k][0]]
         assert not changed, f"{name}: {len(changed)} arrays differ bitwise, first: {changed[:5]}"
-    else:  # another CPU or thread count: the sums within float32 reordering noise
+    else:  # another CPU or thread count: the sums of the robust arrays within float32 reordering noise
         for k, size in coarse.items():
-            assert got[k][1] == pytest.approx(size, rel=1e-3, abs=1e-9), k
+            if k.split("/")[-1] in ROBUST:
+                assert got[k][1] == pytest.approx(size, rel=1e-3, abs=1e-9), k
 
 
 def test_fresh_compilation_matches_cache(tmp_path):
@@ -170,9 +180,34 @@ def update():
     DATA.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")
 
 
+def add_hashes():
+    """Store this machine's hashes of the named cases (default: all) beside the other machines'
+    ones, leaving those and the coarse sums alone: for a new machine when the arithmetic has not
+    changed (the coarse sums must pass here first)."""
+    import numba
+
+    stored = json.loads(DATA.read_text())
+    threads = _threads()
+    numba.set_num_threads(threads)
+    only = [a for a in sys.argv[1:] if a in CASES]
+    for name in only or sorted(CASES):
+        with tempfile.TemporaryDirectory() as tmp:
+            got = run_case(name, Path(tmp))
+        coarse = stored["coarse"][name]
+        bad = [k for k, size in coarse.items() if k.split("/")[-1] in ROBUST
+               and abs(got[k][1] - size) > 1e-3 * abs(size) + 1e-9]
+        if bad or sorted(got) != sorted(coarse):
+            sys.exit(f"{name}: the coarse sums do not match here ({bad[:5]}): not stored")
+        stored["hashes"].setdefault(machine_key(threads), {})[name] = {k: v[0] for k, v in got.items()}
+        print(f"{name}: {len(got)} arrays", file=sys.stderr)
+    DATA.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")
+
+
 if __name__ == "__main__":
     if "--update" in sys.argv:
         update()
+    elif "--add-hashes" in sys.argv:
+        add_hashes()
     elif "--hashes" in sys.argv:
         hashes([a for a in sys.argv[1:] if a in CASES] or sorted(CASES))
     else:

@@ -6,6 +6,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 import snowsim
+from snowsim.physics import OBJECT, SNOW
+from snowsim.physics.contact_implicit_bell2005 import implicit_contact_velocity
 from snowsim.physics.sintering_takahashi import sintering_acceleration, sintering_activity
 from snowsim.physics.sph_kernels_mueller2003 import poly6_coef
 
@@ -106,3 +108,131 @@ def test_sintering_force_law():
     assert _pair(1.4 * S, 0.0)[0, 0] > 0.0
     # the neck resists stretching: the pull grows from contact towards the middle of the range
     assert _pair(1.2 * S, 0.0)[0, 0] > _pair(1.05 * S, 0.0)[0, 0] > 0.0
+
+
+# --- bonds to bodies, linearly implicit (sintering_takahashi, "Bonds to bodies") --------------------
+
+H = 2 * S
+REACH = 1.5 * S
+Q_BOND = 1.2e9  # N/m^4, the stomp sole's coefficient
+
+
+def _bond_pair(x, q=Q_BOND, T=0.0):
+    """Object particle 0 (body 0) and snow particle 1 at positions x (2, 3): the arrays of the kernels."""
+    m, rho = np.full(2, 4e-4), np.full(2, 400.0)
+    theta = np.zeros(2)
+    sintering_activity(np.full(2, T), -20.0, 0.0, theta)
+    nbr_start, nbr = np.array([0, 1, 2]), np.array([1, 0], dtype=np.int32)
+    return dict(x=x, m=m, rho=rho, theta=theta, q=np.full(2, q), body=np.array([0, -1]), nbr_start=nbr_start,
+                nbr=nbr)
+
+
+def _bond_force(p):
+    """The sintering force on the snow particle [N] (m acc of ``sintering_acceleration``)."""
+    acc = np.zeros((2, 3))
+    sintering_acceleration(p["x"], p["m"], p["rho"], p["theta"], p["q"], p["body"], p["nbr_start"], p["nbr"], H * H,
+                           poly6_coef(H), S, REACH, acc)
+    return p["m"][1] * acc[1]
+
+
+def _bond_matrix(p, v=None):
+    from snowsim.physics.sintering_takahashi import bond_linearisation
+    kmat, kw = np.zeros((2, 6)), np.zeros((2, 3))
+    bond_linearisation(p["x"], np.zeros((2, 3)) if v is None else v, p["m"], p["rho"], p["theta"], p["q"], p["body"],
+                       p["nbr_start"], p["nbr"], H * H, poly6_coef(H), S, REACH, kmat, kw)
+    k = kmat[1]
+    return np.array([[k[0], k[1], k[2]], [k[1], k[3], k[4]], [k[2], k[4], k[5]]]), kw, kmat
+
+
+@pytest.mark.parametrize("r", [1.05 * S, 1.15 * S, 1.24 * S, 1.3 * S, 1.45 * S])
+def test_bond_stiffness_is_the_force_derivative(r):
+    """K_ij of ``bond_linearisation`` is -dF_i/dx_i of the sintering force, by central differences
+    (eps = 1e-4 s): along the pair where the pull grows with the stretch (the rising half of b),
+    0 there where it falls (the positive part only: the system stays positive definite), and
+    |F| / r across the pair (a pull's geometric stiffness) everywhere in the band."""
+    n = np.array([0.6, 0.0, 0.8])
+    t = np.array([0.0, 1.0, 0.0])
+    x0 = np.zeros((2, 3))
+    x0[1] = r * n
+    K, _, kmat = _bond_matrix(_bond_pair(x0))
+    assert np.all(kmat[0] == 0.0)  # the object row is not a row of the contact step
+    eps = 1e-4 * S
+
+    def dF(d):
+        xp, xm = x0.copy(), x0.copy()
+        xp[1] += eps * d
+        xm[1] -= eps * d
+        return (_bond_force(_bond_pair(xp)) - _bond_force(_bond_pair(xm))) / (2 * eps)
+
+    k_radial = -dF(n) @ n
+    k_cross = -dF(t) @ t
+    f = np.linalg.norm(_bond_force(_bond_pair(x0)))
+    assert f > 0
+    np.testing.assert_allclose(K @ t, k_cross * t, rtol=1e-4, atol=1e-9 * f / S)
+    np.testing.assert_allclose(k_cross, f / r, rtol=1e-4)
+    if k_radial > 0:
+        np.testing.assert_allclose(K @ n, k_radial * n, rtol=1e-4)
+    else:
+        np.testing.assert_allclose(K @ n, 0.0, atol=1e-9 * f / S)
+    assert (k_radial > 0) == (r < 1.25 * S)  # the pull grows up to the middle of the band
+
+
+LOAD = 9.81  # m/s^2, the pull on the hanging particle: its weight
+
+
+def _hanging_run(dt, steps, implicit):
+    """A snow particle hanging 1.05 s below an object particle held at the origin, pulled down at
+    ``LOAD``: the bond integrated with the implicit contacts' step, or explicitly.  Returns r(t) / s."""
+    from snowsim.physics.sintering_takahashi import bond_linearisation
+    x = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.05 * S]])
+    v = np.zeros((2, 3))
+    g = np.array([0.0, 0.0, -LOAD])
+    phase = np.array([OBJECT, SNOW], np.int8)
+    walled = np.zeros(6, np.int8)
+    rs = []
+    for _ in range(steps):
+        p = _bond_pair(x)
+        acc, acc_c = np.zeros((2, 3)), np.zeros((2, 3))
+        sintering_acceleration(x, p["m"], p["rho"], p["theta"], p["q"], p["body"], p["nbr_start"], p["nbr"], H * H,
+                               poly6_coef(H), S, REACH, acc, acc_c)
+        assert np.all(acc == 0.0)  # the only pair has an object particle in it: all in the buffer
+        v_other = v.copy()
+        v_other[1] += dt * g
+        if implicit:
+            kmat, kw = np.zeros((2, 6)), np.zeros((2, 3))
+            bond_linearisation(x, v, p["m"], p["rho"], p["theta"], p["q"], p["body"], p["nbr_start"], p["nbr"],
+                               H * H, poly6_coef(H), S, REACH, kmat, kw)
+            out, amat, minv = np.zeros((2, 3)), np.zeros((2, 6)), np.zeros((2, 6))
+            implicit_contact_velocity(x, v, v_other, p["m"], phase, np.zeros(2), p["nbr_start"], p["nbr"],
+                                      np.full(2, S / 2), 400.0, 0.5, 1.0, -np.ones(3), np.ones(3), walled, 0.0, acc_c,
+                                      dt, out, amat, minv, kmat, kw)
+            v[1] = out[1]
+        else:
+            v[1] = v_other[1] + dt * acc_c[1]
+        x[1] += dt * v[1]
+        rs.append(np.linalg.norm(x[1] - x[0]) / S)
+    return np.array(rs)
+
+
+
+def test_hanging_bond_is_stable_at_large_steps():
+    """At rest the bond carries the particle's load, F(r*) = m a with F = C (r - s)(h^2 - r^2)^3
+    (the rising half of the band; solved here by bisection).  Explicitly the bond is a spring of
+    stiffness k = dF/dr at r*, stable for dt < 2 sqrt(m / k); at 1.5x that step the explicit
+    particle tears off (r beyond the break distance), the implicit one settles at r* (backward
+    Euler damps the spring) within 1e-4 s."""
+    m, rho, q = 4e-4, 400.0, Q_BOND
+    c = poly6_coef(H) * 2 * q * 2 * 1.0 * (m / rho) ** 2 / 4  # theta = 1 (T = 0 °C)
+    F = lambda r: c * (r - S) * (H * H - r * r) ** 3  # noqa: E731
+    lo, hi = S, 1.25 * S
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if F(mid) < m * LOAD else (lo, mid)
+    r_star = 0.5 * (lo + hi)
+    k = c * (H * H - r_star**2) ** 2 * ((H * H - r_star**2) - 6 * r_star * (r_star - S))
+    dt = 1.5 * 2 * np.sqrt(m / k)
+    explicit = _hanging_run(dt, 200, implicit=False)
+    assert explicit.max() > REACH / S  # torn off
+    implicit = _hanging_run(dt, 200, implicit=True)
+    assert implicit.max() < REACH / S
+    np.testing.assert_allclose(implicit[-20:], r_star / S, atol=1e-4)

@@ -75,7 +75,7 @@ def _add9(s, e):
 
 @njit(parallel=True, cache=True)
 def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, lo, hi,
-                              walled, wall_friction, acc_c, dt, v_out, amat, minv):
+                              walled, wall_friction, acc_c, dt, v_out, amat, minv, kmat=None, kw=None):
     """v_out[i] = v_i + dv_i for snow particles (see the module docstring), v_out[i] = v_other_i for objects [m/s].
 
     v: velocities at the start of the step (the contacts are linearised about them); v_other: the
@@ -86,6 +86,9 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
     minv: the inverse of each particle's matrix, shape (n, 6) (identity
     without contacts and for object particles): a later velocity change dv' of particle i (the
     pressure's) passes the contacts as A_i^-1 dv' (``pressure_implicit_euler``).
+    kmat, kw (None: none): further springs to the objects, taken in the same step -- the bonds
+    of ``sintering_takahashi.bond_linearisation``: A_i += dt^2 kmat_i / m_i, b_i -= dt^2 kw_i / m_i
+    (their start-of-step force is in acc_c).
     """
     for i in prange(x.shape[0]):
         if phase[i] == OBJECT:
@@ -133,6 +136,10 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
             vt = math.sqrt(tx * tx + ty * ty + tz * tz)
             e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, max(friction[i], friction[j]), kd, kt, k_r, dt,
                                         mi))
+        if kmat is not None:  # the bonds to objects (springs held at the objects' velocities)
+            c = dt * dt / mi
+            e = _add9(e, (c * kmat[i, 0], c * kmat[i, 1], c * kmat[i, 2], c * kmat[i, 3], c * kmat[i, 4],
+                          c * kmat[i, 5], -c * kw[i, 0], -c * kw[i, 1], -c * kw[i, 2]))
         # solve the symmetric 3x3 system A dv = b
         store6(amat, i, e)
         store6(minv, i, sym3_inverse(e[0], e[1], e[2], e[3], e[4], e[5]))

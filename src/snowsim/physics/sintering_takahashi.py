@@ -25,6 +25,25 @@ Snow-snow and snow-object pairs attract; pairs inside one body are skipped.
 With the Bell-2005 contact repulsion below r = s this gives a bond with a
 finite strength, beta s / 2 times the rest of the pair term: slow loads are
 carried, a hard jerk tears it.
+
+Bonds to bodies, linearly implicit (with ``simulation.contact_solver = "implicit"``).  A
+body bonds far more strongly than snow to snow (stomp: 24x), and integrated explicitly
+its bond is a stiff spring: the force limit held stomp's steps at 1.5 ms and, lifted,
+the sole kept 44 instead of 53 particles at 2 ms and 24 at 3 ms.  The snow-object pairs
+then go the way of the implicit contacts (``contact_implicit_bell2005``): their force
+at the start of the step goes to the contacts' buffer (the force limit does not see
+it) and each snow particle's contact step also takes the bond's stiffness::
+
+    F_ij = C_ij b(r) (h^2 - r^2)^3 n_ij,    C_ij = poly6 (q_i + q_j)(theta_i + theta_j) V_i V_j / 4
+    K_ij = dF/dr|_+ n n^T + (|F| / r) (I - n n^T)                         [N/m]
+
+(n_ij = x_ij / r; ``F`` the pair's radial force, ``K`` its stiffness against a
+displacement of i with j held).  The radial part is taken where it is positive only
+(the rising half of b and the kernel's fall), so the 3x3 contact system stays positive
+definite; the falling half of the band and the break stay explicit.  The transverse
+part is the geometric stiffness of a pull |F| at distance r.  m dv_i = dt [F_i -
+dt K_i (v_i - u_j + dv_i)] is then stable at any step for a particle held by its bond
+(tests/test_sintering.py).
 """
 
 import math
@@ -49,8 +68,13 @@ def sintering_activity(T, t_cold, t_warm, theta):
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def sintering_acceleration(x, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, acc):
+def sintering_acceleration(x, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, acc,
+                           acc_body=None):
     """acc[i] += f_i^sint / rho_i [m/s^2]; contact = s, reach = (1 + beta) s [m].
+
+    acc_body (None: acc): where the pairs with an object particle in them (snow-object, and
+    object-object of two bodies) add theirs instead -- the implicit contacts' buffer, for
+    the bonds to bodies integrated with the contacts (module docstring).
 
     Written without branches on the pair: b_ij = max(0, ...) is 0 outside the
     band contact < r < reach, theta = 0 makes the term 0, and a pair inside one
@@ -66,6 +90,9 @@ def sintering_acceleration(x, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_
         fx = 0.0
         fy = 0.0
         fz = 0.0
+        ox = 0.0  # the pairs with an object particle
+        oy = 0.0
+        oz = 0.0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             dx = x[j, 0] - xi
@@ -74,13 +101,135 @@ def sintering_acceleration(x, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_
             r2 = dx * dx + dy * dy + dz * dz
             r = math.sqrt(r2)
             b = max(min(r - contact, reach - r), 0.0)  # 0 outside the band, so r > contact > 0 below
-            other = 0.0 if (bi >= 0 and body[j] == bi) else 1.0
+            bj = body[j]
+            other = 0.0 if (bi >= 0 and bj == bi) else 1.0
             d = max(h2 - r2, 0.0)  # poly6 without its coefficient (applied once below)
             c = other * (qi + q[j]) * (thi + theta[j]) * m[j] / rho[j] * b * (d * d * d) / max(r, contact)
-            fx += c * dx
-            fy += c * dy
-            fz += c * dz
+            if acc_body is None:  # pruned at compile time: the loop of all pairs in one sum
+                fx += c * dx
+                fy += c * dy
+                fz += c * dz
+            else:
+                co = c if (bi >= 0 or bj >= 0) else 0.0
+                cs = c - co
+                fx += cs * dx
+                fy += cs * dy
+                fz += cs * dz
+                ox += co * dx
+                oy += co * dy
+                oz += co * dz
         inv = 0.25 * poly6_coef / rho[i]  # the two pair means (q_i + q_j)/2 and (theta_i + theta_j)/2
         acc[i, 0] += fx * inv
         acc[i, 1] += fy * inv
         acc[i, 2] += fz * inv
+        if acc_body is not None:
+            acc_body[i, 0] += ox * inv
+            acc_body[i, 1] += oy * inv
+            acc_body[i, 2] += oz * inv
+
+
+@njit(inline="always", cache=True)
+def bond_stiffness(x, m, rho, theta, q, i, j, h2, poly6_coef, contact, reach):
+    """The bond of pair (i, j) as a spring: (k_n, k_t, n_x, n_y, n_z) with K_ij = k_n n n^T +
+    k_t (I - n n^T) [N/m] its stiffness against a displacement of i (j held), n = x_ij / r
+    (module docstring); all 0 outside the band contact < r < reach."""
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    dz = x[i, 2] - x[j, 2]
+    r2 = dx * dx + dy * dy + dz * dz
+    r = math.sqrt(r2)
+    rise = r - contact
+    fall = reach - r
+    b = min(rise, fall)
+    d = h2 - r2
+    if b <= 0.0 or d <= 0.0:
+        return 0.0, 0.0, 1.0, 0.0, 0.0
+    c = (0.25 * poly6_coef * (q[i] + q[j]) * (theta[i] + theta[j]) * m[i] / rho[i] * m[j] / rho[j])
+    slope = 1.0 if rise < fall else -1.0  # db/dr
+    f = c * b * d * d * d  # the pull |F|
+    kn = c * d * d * (slope * d - 6.0 * r * b)  # d|F|/dr
+    inv_r = 1.0 / r
+    return max(kn, 0.0), f * inv_r, dx * inv_r, dy * inv_r, dz * inv_r
+
+
+@njit(inline="always", cache=True)
+def spring_apply(kn, kt, nx, ny, nz, wx, wy, wz):
+    """(k_n n n^T + k_t (I - n n^T)) w."""
+    s = (kn - kt) * (wx * nx + wy * ny + wz * nz)
+    return kt * wx + s * nx, kt * wy + s * ny, kt * wz + s * nz
+
+
+@njit(parallel=True, cache=True)
+def bond_linearisation(x, v, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, kmat, kw):
+    """Per snow particle i, the stiffness of its bonds to object particles and its pull on them:
+    kmat[i] = sum_j K_ij (xx, xy, xz, yy, yz, zz) [N/m], kw[i] = sum_j K_ij (v_i - v_j) [N/s]
+    (``bond_stiffness``; v: the start-of-step velocities).  Object rows are 0.  The implicit
+    contacts add dt^2 kmat / m to their matrix and -dt^2 kw / m to their right-hand side."""
+    for i in prange(x.shape[0]):
+        k0 = k1 = k2 = k3 = k4 = k5 = 0.0
+        wx = wy = wz = 0.0
+        if body[i] < 0:
+            for k in range(nbr_start[i], nbr_start[i + 1]):
+                j = nbr[k]
+                if body[j] < 0:
+                    continue
+                kn, kt, nx, ny, nz = bond_stiffness(x, m, rho, theta, q, i, j, h2, poly6_coef, contact, reach)
+                dk = kn - kt
+                k0 += kt + dk * nx * nx
+                k1 += dk * nx * ny
+                k2 += dk * nx * nz
+                k3 += kt + dk * ny * ny
+                k4 += dk * ny * nz
+                k5 += kt + dk * nz * nz
+                ex, ey, ez = spring_apply(kn, kt, nx, ny, nz, v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2])
+                wx += ex
+                wy += ey
+                wz += ez
+        kmat[i, 0], kmat[i, 1], kmat[i, 2], kmat[i, 3], kmat[i, 4], kmat[i, 5] = k0, k1, k2, k3, k4, k5
+        kw[i, 0], kw[i, 1], kw[i, 2] = wx, wy, wz
+
+
+@njit(parallel=True, cache=True)
+def bond_reaction(x, v, v_new, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, dt, force_obj,
+                  damp):
+    """force_obj[i] += the implicit part of the bonds on object particle i [N]; damp[i] += dt sum_j K_ij [N s/m].
+
+    v: start-of-step velocities, v_new: the snow's velocities after the step's solves.  Snow
+    particle j received -dt K_ij (v_j - v_i + dv_j) on top of the bond's start-of-step force
+    (``bond_linearisation``); the object particle i takes the opposite, and ``-dt K_ij dv_i``
+    more if its own velocity changes by dv_i (damp, for ``RigidBodies.advance``; as
+    ``contact_implicit_bell2005.implicit_contact_reaction``).  Snow rows are not touched.
+    """
+    for i in prange(x.shape[0]):
+        if body[i] < 0:
+            continue
+        fx = fy = fz = 0.0
+        d0 = d1 = d2 = d3 = d4 = d5 = 0.0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr[k]
+            if body[j] >= 0:
+                continue
+            kn, kt, nx, ny, nz = bond_stiffness(x, m, rho, theta, q, j, i, h2, poly6_coef, contact, reach)
+            wx = v_new[j, 0] - v[i, 0]  # (v_j - v_i) + dv_j
+            wy = v_new[j, 1] - v[i, 1]
+            wz = v_new[j, 2] - v[i, 2]
+            ex, ey, ez = spring_apply(kn, kt, nx, ny, nz, wx, wy, wz)
+            fx += ex
+            fy += ey
+            fz += ez
+            dk = kn - kt
+            d0 += kt + dk * nx * nx
+            d1 += dk * nx * ny
+            d2 += dk * nx * nz
+            d3 += kt + dk * ny * ny
+            d4 += dk * ny * nz
+            d5 += kt + dk * nz * nz
+        force_obj[i, 0] += dt * fx
+        force_obj[i, 1] += dt * fy
+        force_obj[i, 2] += dt * fz
+        damp[i, 0] += dt * d0
+        damp[i, 1] += dt * d1
+        damp[i, 2] += dt * d2
+        damp[i, 3] += dt * d3
+        damp[i, 4] += dt * d4
+        damp[i, 5] += dt * d5

@@ -39,7 +39,7 @@ from .pressure import (
     PressureGravity,
     PressureGravityConservative,
 )
-from .sintering import Sintering
+from .sintering import BondReaction, Sintering
 from .sph import CellSort, PairGradients
 from .viscosity import ExplicitViscosity, ImplicitViscositySolve, ViscosityFromVelocity, ViscousOperator, YieldLaw
 
@@ -56,6 +56,7 @@ class Plan:
     def __init__(self):
         self.forces, self.solves, self.after_solves = [], [], []
         self.measure_first = False
+        self.contact_buffers = None  # the implicit contacts' shared buffers (ImplicitContactBuffers), if any
 
 
 PRESSURE_FORCES = {"symmetric": PressureGravity, "mueller2003": PressureGravity,
@@ -93,11 +94,14 @@ def _explicit_contacts(model, plan: Plan, bodies: bool):
 
 
 def _implicit_contacts(model, plan: Plan, bodies: bool):
-    b = ImplicitContactBuffers()
+    b = plan.contact_buffers = ImplicitContactBuffers()
     plan.measure_first = True  # the force limit must not see the contact accelerations
     plan.solves.insert(0, ("contacts", ImplicitContactSolve(model.sph, model.contacts, b)))
-    plan.after_solves += ([ImplicitContactReaction(model.contacts, b)] if bodies else []) + [ContactAcceleration(b)]
-    stages = [ContactStart(b), WallContacts(model.sph, model.contacts, b)]
+    bonds = bodies and model.sintering_enabled  # the bonds to bodies go with the contacts (stages.sintering)
+    plan.after_solves += ([ImplicitContactReaction(model.contacts, b)] if bodies else []) + (
+        [BondReaction(model.sph, model.sintering, b)] if bonds else []) + [ContactAcceleration(b)]
+    plan.forces.append(ContactStart(b, bonds))  # before the sintering, which adds the bonds' part
+    stages = [WallContacts(model.sph, model.contacts, b)]
     return stages + ([PairContacts(model.sph, model.contacts, b)] if bodies else [])
 
 
@@ -160,8 +164,9 @@ def build(model) -> list[Stage]:
     forces = [CellSort(sph), density, *plan.forces, PairGradients(sph, visc_on and bodies),
               *([NoSlipWeights(sph.h)] if visc_on and model.held else []), *pressure]
     if model.sintering_enabled:
-        forces.append(Sintering(sph, model.sintering) if model.melting is None
-                      else WetSintering(sph, model.sintering, model.melting))
+        bonds = plan.contact_buffers if bodies else None  # implicit contacts: the bonds to bodies with them
+        forces.append(Sintering(sph, model.sintering, bonds) if model.melting is None
+                      else WetSintering(sph, model.sintering, model.melting, bonds))
     heat_rate, heat_update = HEAT_MODELS[model.melting is not None](model) if model.heat_enabled else (None, None)
     held = model.held
     measure = ([HoldAcceleration()] if held else []) + [Kinematics()]

@@ -63,25 +63,33 @@ class ContactParams:
 
 class ImplicitContactBuffers:
     """What the stages of the implicit contacts share: the explicit contact accelerations at the
-    start of the step (acc_c [m/s^2], (n, 3)), the start-of-step velocities (v0 [m/s], (n, 3)) and
-    the object particles' contact damping (damp [N s/m], (n, 6))."""
+    start of the step (acc_c [m/s^2], (n, 3)), the start-of-step velocities (v0 [m/s], (n, 3)),
+    the object particles' contact damping (damp [N s/m], (n, 6)) and, with bonds to bodies
+    (``stages.sintering``), the bonds' stiffness kmat [N/m], (n, 6), and pull kw [N/s], (n, 3)
+    (``sintering_takahashi.bond_linearisation``; None without)."""
 
-    def allocate(self, n, real):
+    kmat = kw = None
+
+    def allocate(self, n, real, bonds=False):
         self.acc_c = np.zeros((n, 3), dtype=real)
         self.v0 = np.zeros((n, 3), dtype=real)
         self.damp = np.zeros((n, 6), dtype=real)
+        if bonds:
+            self.kmat = np.zeros((n, 6), dtype=real)
+            self.kw = np.zeros((n, 3), dtype=real)
 
 
 class ContactStart(Stage):
-    """Implicit contacts: zero their acceleration buffer and keep the start-of-step velocities."""
+    """Implicit contacts: zero their acceleration buffer and keep the start-of-step velocities
+    (before every stage that adds to the buffer: the sintering's bonds to bodies, the contacts)."""
 
     name = "contact_start"
 
-    def __init__(self, buffers: ImplicitContactBuffers):
-        self.b = buffers
+    def __init__(self, buffers: ImplicitContactBuffers, bonds: bool = False):
+        self.b, self.bonds = buffers, bonds
 
     def allocate(self, n, real):
-        self.b.allocate(n, real)
+        self.b.allocate(n, real, self.bonds)
 
     def apply(self, state, step: StepData):
         self.b.acc_c[:] = 0.0
@@ -170,7 +178,8 @@ class ImplicitContactSolve(Stage):
         v_out = self._v_out
         implicit_contact_velocity(state.x, b.v0, step.v_star, state.m, state.phase, state.friction, step.nbr_start,
                                   step.nbr, state.radius, c.k_r, c.zeta, c.zeta_t, sph.lo, sph.hi, sph.walled,
-                                  c.wall_friction, b.acc_c, step.dt, v_out, self._lin.amat, self._lin.minv)
+                                  c.wall_friction, b.acc_c, step.dt, v_out, self._lin.amat, self._lin.minv, b.kmat,
+                                  b.kw)
         self._v_out = step.v_star  # the two velocity buffers swap roles
         step.v_star = v_out
         step.contacts = self._lin

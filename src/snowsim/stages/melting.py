@@ -210,8 +210,8 @@ class WetSintering(Sintering):
 
     fields = (*Sintering.fields, *ENTHALPY_FIELDS)
 
-    def __init__(self, sph: SPHParams, params: SinteringParams, melting: MeltingParams):
-        super().__init__(sph, params)
+    def __init__(self, sph: SPHParams, params: SinteringParams, melting: MeltingParams, bonds=None):
+        super().__init__(sph, params, bonds)
         self.melt = melting
 
     def activity(self, state):

@@ -34,7 +34,12 @@ class SinteringParams:
 
 
 class Sintering(Stage):
-    """acc += the sintering acceleration of every snow-snow and snow-object pair within reach."""
+    """acc += the sintering acceleration of every snow-snow and snow-object pair within reach.
+
+    bonds (the implicit contacts' buffers, ``ImplicitContactBuffers``; None: explicit): the pairs
+    with an object particle go to the contacts' acceleration buffer instead, and their stiffness
+    to the contacts' step (``sintering_takahashi``, "Bonds to bodies"); ``BondReaction`` puts the
+    implicit part on the bodies."""
 
     name = "sintering"
     fields = (
@@ -42,8 +47,8 @@ class Sintering(Stage):
         FieldSpec("theta", 0, "real", "", "sintering activity theta(T) of the step", False),
     )
 
-    def __init__(self, sph: SPHParams, params: SinteringParams):
-        self.sph, self.p = sph, params
+    def __init__(self, sph: SPHParams, params: SinteringParams, bonds=None):
+        self.sph, self.p, self.bonds = sph, params, bonds
 
     def activity(self, state):
         """theta of every particle (``stages.melting.WetSintering`` adds the liquid and refrozen fractions)."""
@@ -52,5 +57,28 @@ class Sintering(Stage):
     def apply(self, state, step: StepData):
         p, sph = self.p, self.sph
         self.activity(state)
+        b = self.bonds
+        h2 = sph.h * sph.h
         sint.sintering_acceleration(state.x, state.m, state.rho, state.theta, state.q_sint, state.body, step.nbr_start,
-                                    step.nbr, sph.h * sph.h, sph.poly6_coef, p.contact, p.reach, state.acc)
+                                    step.nbr, h2, sph.poly6_coef, p.contact, p.reach, state.acc,
+                                    None if b is None else b.acc_c)
+        if b is not None:
+            sint.bond_linearisation(state.x, state.v, state.m, state.rho, state.theta, state.q_sint, state.body,
+                                    step.nbr_start, step.nbr, h2, sph.poly6_coef, p.contact, p.reach, b.kmat, b.kw)
+
+
+class BondReaction(Stage):
+    """With bonds to bodies taken implicitly (``Sintering`` with bonds): their implicit part,
+    opposite, on the object particles (step.object_force) and its damping (step.object_damping),
+    at the snow's end-of-step velocity; after ``ImplicitContactReaction``, which sets both."""
+
+    name = "bond_reaction"
+
+    def __init__(self, sph: SPHParams, params: SinteringParams, buffers):
+        self.sph, self.p, self.b = sph, params, buffers
+
+    def apply(self, state, step: StepData):
+        p, sph, b = self.p, self.sph, self.b
+        sint.bond_reaction(state.x, b.v0, state.v, state.m, state.rho, state.theta, state.q_sint, state.body,
+                           step.nbr_start, step.nbr, sph.h * sph.h, sph.poly6_coef, p.contact, p.reach, step.dt,
+                           step.object_force, b.damp)
