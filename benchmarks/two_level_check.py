@@ -13,7 +13,9 @@ and held rows given) runs preconditioned conjugate gradients in float64 numpy wi
   aggregates (cubes of ``--aggregate`` particle spacings, each velocity component apart) and
   ``A_c = P^T A P`` the Galerkin coarse operator, built by applying the operator to every coarse
   basis vector (3 per aggregate: a check, not a method; without ``--coarse-hourglass`` the
-  hourglass control is left out of A_c, as a cheap analytic build would leave it).
+  hourglass control is left out of A_c, as a cheap analytic build would leave it); with
+  ``--analytic`` A_c is also built without applying the operator (``coarse_galerkin.py``), its
+  difference from the brute-force one printed, and the analytic one used.
 
 For each it prints the error |u - u*| / |v* - u*| over the free rows (u* a tight solution)
 after 0, 2, 4, 6, 10, 20 and 30 iterations, from v* and from the warm start, and where the
@@ -41,6 +43,9 @@ def main():
     ap.add_argument("--aggregate", type=float, nargs="+", default=[3.0], help="aggregate edge [spacings]")
     ap.add_argument("--coarse-hourglass", action="store_true", help="keep the hourglass control in A_c")
     ap.add_argument("--override", type=json.loads, default=None, help="scene keys to merge (JSON)")
+    ap.add_argument("--analytic", action="store_true",
+                    help="also build A_c analytically (coarse_galerkin.py), print its difference from the "
+                         "brute-force one (without the hourglass control) and use it")
     a = ap.parse_args()
     scene = snowsim.load_scene(a.scene, a.override)
     solver, args, a_prev = _capture(scene, a.at)
@@ -141,6 +146,19 @@ def main():
                         coarse[c2::3, 3 * k + c] = np.bincount(agg_free, weights=y[:, c2], minlength=na)
         finally:
             solver.op.beta = beta0
+        if a.analytic:
+            from coarse_galerkin import coarse_matrix
+
+            agg = np.full(n, -1, dtype=np.int64)
+            agg[free] = agg_free
+            op = solver.op
+            analytic = np.zeros_like(coarse)
+            coarse_matrix(m, rho, eta, ns, nb, gw, op.minv if op.corrected else None, agg, dt, solver._use_ac,
+                          solver._ac, analytic)
+            dev = np.abs(analytic - coarse).max() / np.abs(coarse).max()
+            print(f"  edge {edge:g}: analytic A_c against brute force{' (with the control)' * a.coarse_hourglass}: "
+                  f"max |difference| / max |A_c| = {dev:.1e}")
+            coarse = analytic
         coarse_inv = np.linalg.inv(0.5 * (coarse + coarse.T))
 
         def two_level(r, agg=agg_free, na=na, cinv=coarse_inv):
