@@ -1,4 +1,4 @@
-"""The approach limit (``simulation.approach_factor``, ``coupling_bell2005.approach_time``).
+"""The approach limit (``simulation.approach_factor``, the t_min of ``coupling_bell2005.coupling_forces``).
 
 The contacts and the implicit solves after them see the start-of-step contact set and the
 body's start-of-step velocity; a step that carries a body deep into the snow loses part of the
@@ -14,7 +14,14 @@ import pytest
 
 import snowsim
 from snowsim.physics import OBJECT, SNOW
-from snowsim.physics.coupling_bell2005 import approach_time
+from snowsim.physics.coupling_bell2005 import coupling_forces
+
+
+def approach_time(x, v, phase, start, nbr, radius, f, t):
+    """t = the approach times of ``coupling_forces`` (its contact forces computed alongside, unread)."""
+    n = x.shape[0]
+    coupling_forces(x, v, np.full(n, 4e-4), phase, np.zeros(n), start, nbr, radius, 400.0, 0.5, 1.0, np.zeros((n, 3)),
+                    np.zeros((n, 3)), f, t)
 
 
 def test_approach_time_is_the_closed_form():

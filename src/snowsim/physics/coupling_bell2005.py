@@ -47,18 +47,50 @@ def pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t):
     return ov, nx, ny, nz, wx, wy, wz, vn, kd, 2.0 * zeta_t * root, k_r * ov - kd * vn
 
 
+@njit(inline="always", cache=True)
+def pair_approach(x, v, i, j, radius, fraction):
+    """(max(g_ij, 0) + fraction d_ij) / c_ij [s] for a pair closing at c_ij > 0, else inf (``coupling_forces``)."""
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    dz = x[i, 2] - x[j, 2]
+    r = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if r <= 0.0:
+        return math.inf
+    closing = -((v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz) / r
+    if closing <= 0.0:
+        return math.inf
+    d = radius[i] + radius[j]
+    return (max(r - d, 0.0) + fraction * d) / closing
+
+
 @njit(parallel=True, cache=True)
-def coupling_forces(x, v, m, phase, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, acc, force_obj):
-    """Snow i: acc[i] += F_i / m_i.  Object i: force_obj[i] = F_i [N] (overwritten)."""
+def coupling_forces(x, v, m, phase, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, acc, force_obj, fraction=0.0,
+                    t_min=None):
+    """Snow i: acc[i] += F_i / m_i.  Object i: force_obj[i] = F_i [N] (overwritten).
+
+    t_min, if given (None: not computed), receives the approach time of every snow particle in the
+    same pass: t_min[i] = min over the object neighbours j closing on i of
+    (max(g_ij, 0) + fraction d_ij) / c_ij [s], with d_ij = radius_i + radius_j the contact
+    distance, g_ij = |x_ij| - d_ij the gap and c_ij = -(v_i - v_j) . x_ij / |x_ij| > 0 the closing
+    speed: the time in which the pair closes its gap and then ``fraction`` of its contact
+    distance.  Object particles, and snow with no closing object neighbour, get inf.  The bound
+    min_i t_min[i] is a contact Courant condition (as in discrete-element methods): no step carries
+    a body more than ``fraction`` of a contact distance into the snow it meets.  The contacts, and
+    the solves after them, see the start-of-step contact set and the body's start-of-step
+    velocity, so what a step skips of an impact is lost to them (docs/physics.md#contact-approach).
+    """
     for i in prange(x.shape[0]):
         snow_i = phase[i] != OBJECT
         fx = 0.0
         fy = 0.0
         fz = 0.0
+        best = math.inf
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             if (phase[j] != OBJECT) == snow_i:
                 continue
+            if t_min is not None and snow_i:
+                best = min(best, pair_approach(x, v, i, j, radius, fraction))
             ov, nx, ny, nz, wx, wy, wz, vn, kd, kt, fn = pair_contact(x, v, m, i, j, radius, k_r, zeta, zeta_t)
             if ov <= 0.0:
                 continue
@@ -74,6 +106,8 @@ def coupling_forces(x, v, m, phase, friction, nbr_start, nbr, radius, k_r, zeta,
                 fx -= ft * tx
                 fy -= ft * ty
                 fz -= ft * tz
+        if t_min is not None:
+            t_min[i] = best
         if snow_i:
             acc[i, 0] += fx / m[i]
             acc[i, 1] += fy / m[i]
@@ -82,39 +116,3 @@ def coupling_forces(x, v, m, phase, friction, nbr_start, nbr, radius, k_r, zeta,
             force_obj[i, 0] = fx
             force_obj[i, 1] = fy
             force_obj[i, 2] = fz
-
-
-@njit(parallel=True, cache=True)
-def approach_time(x, v, phase, nbr_start, nbr, radius, fraction, t_min):
-    """Snow i: t_min[i] = min over the object neighbours j closing on i of (max(g_ij, 0) + fraction d_ij) / c_ij [s].
-
-    d_ij = radius_i + radius_j is the contact distance, g_ij = |x_ij| - d_ij the gap and
-    c_ij = -(v_i - v_j) . x_ij / |x_ij| > 0 the closing speed: the time in which the pair closes
-    its gap and then ``fraction`` of its contact distance.  Object particles, and snow with no
-    closing object neighbour, get inf.  The bound min_i t_min[i] is a contact Courant condition
-    (as in discrete-element methods): no step carries a body more than ``fraction`` of a contact
-    distance into the snow it meets.  The contacts, and the solves after them, see the
-    start-of-step contact set and the body's start-of-step velocity, so what a step skips of an
-    impact is lost to them (docs/physics.md#contact-approach).
-    """
-    for i in prange(x.shape[0]):
-        best = math.inf
-        if phase[i] != OBJECT:
-            for k in range(nbr_start[i], nbr_start[i + 1]):
-                j = nbr[k]
-                if phase[j] != OBJECT:
-                    continue
-                dx = x[i, 0] - x[j, 0]
-                dy = x[i, 1] - x[j, 1]
-                dz = x[i, 2] - x[j, 2]
-                r = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if r <= 0.0:
-                    continue
-                closing = -((v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz) / r
-                if closing <= 0.0:
-                    continue
-                d = radius[i] + radius[j]
-                t = (max(r - d, 0.0) + fraction * d) / closing
-                if t < best:
-                    best = t
-        t_min[i] = best

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..physics.contact_implicit_bell2005 import implicit_contact_reaction, implicit_contact_velocity
-from ..physics.coupling_bell2005 import approach_time, coupling_forces
+from ..physics.coupling_bell2005 import coupling_forces
 from ..physics.integrator_symplectic_euler import add_into
 from ..physics.walls_bell2005 import wall_contact_acceleration
 from ..state import FieldSpec
@@ -144,17 +144,18 @@ class PairContacts(Stage):
 
     def apply(self, state, step: StepData):
         c = self.c
+        f = c.approach_factor
         coupling_forces(state.x, state.v, state.m, state.phase, state.friction, step.nbr_start, step.nbr, state.radius,
-                        c.k_r, c.zeta, c.zeta_t, self._target(state), self._force_obj)
+                        c.k_r, c.zeta, c.zeta_t, self._target(state), self._force_obj, f,
+                        self._t_approach if f > 0.0 else None)
         step.object_force = self._force_obj
 
     def limits(self, state, step):
-        """The approach limit (``coupling_bell2005.approach_time``): no snow-object pair closes by
-        more than its gap and approach_factor of its contact distance in one step."""
-        f = self.c.approach_factor
-        if f <= 0.0:
+        """The approach limit (``coupling_bell2005.coupling_forces``' t_min, of this step's start):
+        no snow-object pair closes by more than its gap and approach_factor of its contact
+        distance in one step."""
+        if self.c.approach_factor <= 0.0:
             return ()
-        approach_time(state.x, state.v, state.phase, step.nbr_start, step.nbr, state.radius, f, self._t_approach)
         return (("approach", float(self._t_approach.min())),)
 
 
