@@ -42,6 +42,19 @@ reaches at most 8 cubes of 3 or more spacings; 27 covers any edge >= h)."""
 
 
 @njit(cache=False)
+def _slot(local, gam, nl, a):
+    """(the row of aggregate a in local / gam, opened with gam = 0 if new; -1 when full, nl) and the new nl."""
+    for t in range(nl):
+        if local[t] == a:
+            return t, nl
+    if nl == local.shape[0]:
+        return -1, nl
+    local[nl] = a
+    gam[nl, 0] = gam[nl, 1] = gam[nl, 2] = 0.0
+    return nl, nl + 1
+
+
+@njit(cache=False)
 def coarse_matrix(m, rho, eta, nbr_start, nbr, grad_w, minv, agg, dt, use_ac, ac, out):
     """out = A_c, shape (3 na, 3 na), float64 (module docstring); minv None: no gradient correction."""
     out[:] = 0.0
@@ -73,32 +86,14 @@ def coarse_matrix(m, rho, eta, nbr_start, nbr, grad_w, minv, agg, dt, use_ac, ac
             a = agg[j]
             if a < 0:
                 continue
-            slot = -1
-            for t in range(nl):
-                if local[t] == a:
-                    slot = t
-                    break
+            slot, nl = _slot(local, gam, nl, a)
             if slot < 0:
-                if nl == MAX_LOCAL:
-                    continue  # cannot happen for edge >= h (MAX_LOCAL)
-                slot = nl
-                local[nl] = a
-                gam[nl, 0] = gam[nl, 1] = gam[nl, 2] = 0.0
-                nl += 1
+                continue  # more than MAX_LOCAL aggregates: cannot happen for edge >= h
             gam[slot, 0] += gx
             gam[slot, 1] += gy
             gam[slot, 2] += gz
         if ak >= 0:  # - chi_a(k) s_k for k's own aggregate
-            slot = -1
-            for t in range(nl):
-                if local[t] == ak:
-                    slot = t
-                    break
-            if slot < 0:
-                slot = nl
-                local[nl] = ak
-                gam[nl, 0] = gam[nl, 1] = gam[nl, 2] = 0.0
-                nl += 1
+            slot, nl = _slot(local, gam, nl, ak)
             gam[slot, 0] -= sx
             gam[slot, 1] -= sy
             gam[slot, 2] -= sz

@@ -158,19 +158,24 @@ def hashes(names):
     print(json.dumps(out))
 
 
-def update():
-    """Regenerate the stored hashes for this machine and thread count (coarse sums too); the
-    regenerated cases' hashes of other machines are dropped (they describe the old arithmetic,
-    and those machines fall back to the coarse sums until regenerated there)."""
+def _named_cases():
+    """(case, run_case's result, threads) for each case named on the command line (default: all)."""
     import numba
 
-    stored = json.loads(DATA.read_text()) if DATA.exists() else {"hashes": {}, "coarse": {}}
     threads = _threads()
     numba.set_num_threads(threads)
     only = [a for a in sys.argv[1:] if a in CASES]
     for name in only or sorted(CASES):
         with tempfile.TemporaryDirectory() as tmp:
-            got = run_case(name, Path(tmp))
+            yield name, run_case(name, Path(tmp)), threads
+
+
+def update():
+    """Regenerate the stored hashes for this machine and thread count (coarse sums too); the
+    regenerated cases' hashes of other machines are dropped (they describe the old arithmetic,
+    and those machines fall back to the coarse sums until regenerated there)."""
+    stored = json.loads(DATA.read_text()) if DATA.exists() else {"hashes": {}, "coarse": {}}
+    for name, got, threads in _named_cases():
         for machine in stored["hashes"].values():
             machine.pop(name, None)
         stored["hashes"].setdefault(machine_key(threads), {})[name] = {k: v[0] for k, v in got.items()}
@@ -184,15 +189,8 @@ def add_hashes():
     """Store this machine's hashes of the named cases (default: all) beside the other machines'
     ones, leaving those and the coarse sums alone: for a new machine when the arithmetic has not
     changed (the coarse sums must pass here first)."""
-    import numba
-
     stored = json.loads(DATA.read_text())
-    threads = _threads()
-    numba.set_num_threads(threads)
-    only = [a for a in sys.argv[1:] if a in CASES]
-    for name in only or sorted(CASES):
-        with tempfile.TemporaryDirectory() as tmp:
-            got = run_case(name, Path(tmp))
+    for name, got, threads in _named_cases():
         coarse = stored["coarse"][name]
         bad = [k for k, size in coarse.items() if k.split("/")[-1] in ROBUST
                and abs(got[k][1] - size) > 1e-3 * abs(size) + 1e-9]

@@ -36,7 +36,7 @@ from numba import njit, prange
 
 from . import OBJECT
 from .coupling_bell2005 import pair_contact
-from .sym3 import store6, sym3_apply, sym3_inverse
+from .sym3 import normal_tangential, store6, sym3_apply, sym3_inverse
 from .walls_bell2005 import wall_face
 
 
@@ -49,16 +49,9 @@ def _friction_coefficient(kt, vt, mu, fn):
 
 
 @njit(inline="always", cache=True)
-def _normal_tangential(cn, ct, nx, ny, nz):
-    """cn n n^T + ct (I - n n^T) as (xx, xy, xz, yy, yz, zz)."""
-    return (cn * nx * nx + ct * (1.0 - nx * nx), (cn - ct) * nx * ny, (cn - ct) * nx * nz,
-            cn * ny * ny + ct * (1.0 - ny * ny), (cn - ct) * ny * nz, cn * nz * nz + ct * (1.0 - nz * nz))
-
-
-@njit(inline="always", cache=True)
 def _contact_terms(nx, ny, nz, vn, fn, vt, mu, kd, kt, k_r, dt, mi):
     """One pushing contact's terms: A (xx, xy, xz, yy, yz, zz) and b increments."""
-    a = _normal_tangential(dt * (kd + dt * k_r) / mi, dt * _friction_coefficient(kt, vt, mu, fn) / mi, nx, ny, nz)
+    a = normal_tangential(dt * (kd + dt * k_r) / mi, dt * _friction_coefficient(kt, vt, mu, fn) / mi, nx, ny, nz)
     s = dt * dt * k_r / mi * vn
     return a[0], a[1], a[2], a[3], a[4], a[5], -s * nx, -s * ny, -s * nz
 
@@ -194,7 +187,7 @@ def implicit_contact_reaction(x, v, v_new, m, phase, friction, nbr_start, nbr, r
             fx -= ex
             fy -= ey
             fz -= ez
-            e = _normal_tangential(kd + dt * k_r, ct, nx, ny, nz)
+            e = normal_tangential(kd + dt * k_r, ct, nx, ny, nz)
             d = (d[0] + e[0], d[1] + e[1], d[2] + e[2], d[3] + e[3], d[4] + e[4], d[5] + e[5])
         store6(damp, i, d)
         force_obj[i, 0] += fx

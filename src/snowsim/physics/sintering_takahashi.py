@@ -51,6 +51,7 @@ import math
 from numba import njit, prange
 
 from . import FASTMATH
+from .sym3 import normal_tangential
 
 
 @njit(inline="always", cache=True)
@@ -174,13 +175,9 @@ def bond_linearisation(x, v, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_c
                 if body[j] < 0:
                     continue
                 kn, kt, nx, ny, nz = bond_stiffness(x, m, rho, theta, q, i, j, h2, poly6_coef, contact, reach)
-                dk = kn - kt
-                k0 += kt + dk * nx * nx
-                k1 += dk * nx * ny
-                k2 += dk * nx * nz
-                k3 += kt + dk * ny * ny
-                k4 += dk * ny * nz
-                k5 += kt + dk * nz * nz
+                e = normal_tangential(kn, kt, nx, ny, nz)
+                k0, k1, k2 = k0 + e[0], k1 + e[1], k2 + e[2]
+                k3, k4, k5 = k3 + e[3], k4 + e[4], k5 + e[5]
                 ex, ey, ez = spring_apply(kn, kt, nx, ny, nz, v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2])
                 wx += ex
                 wy += ey
@@ -217,13 +214,9 @@ def bond_reaction(x, v, v_new, m, rho, theta, q, body, nbr_start, nbr, h2, poly6
             fx += ex
             fy += ey
             fz += ez
-            dk = kn - kt
-            d0 += kt + dk * nx * nx
-            d1 += dk * nx * ny
-            d2 += dk * nx * nz
-            d3 += kt + dk * ny * ny
-            d4 += dk * ny * nz
-            d5 += kt + dk * nz * nz
+            e = normal_tangential(kn, kt, nx, ny, nz)
+            d0, d1, d2 = d0 + e[0], d1 + e[1], d2 + e[2]
+            d3, d4, d5 = d3 + e[3], d4 + e[4], d5 + e[5]
         force_obj[i, 0] += dt * fx
         force_obj[i, 1] += dt * fy
         force_obj[i, 2] += dt * fz

@@ -58,3 +58,11 @@ def add_isotropic_outer(b0, b1, b2, b3, b4, b5, c, x, y, z):
     w2 = x * x + y * y + z * z
     return (b0 + c * (w2 + x * x), b1 + c * x * y, b2 + c * x * z,
             b3 + c * (w2 + y * y), b4 + c * y * z, b5 + c * (w2 + z * z))
+
+
+@njit(inline="always", cache=True)
+def normal_tangential(cn, ct, nx, ny, nz):
+    """cn n n^T + ct (I - n n^T) as (xx, xy, xz, yy, yz, zz), n a unit vector: a spring or damper of
+    coefficient cn along n and ct across it (contacts, sintering bonds)."""
+    return (cn * nx * nx + ct * (1.0 - nx * nx), (cn - ct) * nx * ny, (cn - ct) * nx * nz,
+            cn * ny * ny + ct * (1.0 - ny * ny), (cn - ct) * ny * nz, cn * nz * nz + ct * (1.0 - nz * nz))
