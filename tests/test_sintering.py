@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 import snowsim
 from snowsim.physics import OBJECT, SNOW
 from snowsim.physics.contact_implicit_bell2005 import implicit_contact_velocity
-from snowsim.physics.sintering_takahashi import sintering_acceleration, sintering_activity
+from snowsim.physics.sintering_takahashi import bond_linearisation, sintering_acceleration, sintering_activity
 from snowsim.physics.sph_kernels_mueller2003 import poly6_coef
 
 S = 0.01
@@ -135,13 +135,13 @@ def _bond_force(p):
     return p["m"][1] * acc[1]
 
 
-def _bond_matrix(p, v=None):
-    from snowsim.physics.sintering_takahashi import bond_linearisation
+def _bond_matrix(p):
+    """(K of the snow particle as 3x3, kmat of both rows) from ``bond_linearisation``."""
     kmat, kw = np.zeros((2, 6)), np.zeros((2, 3))
-    bond_linearisation(p["x"], np.zeros((2, 3)) if v is None else v, p["m"], p["rho"], p["theta"], p["q"], p["body"],
-                       p["nbr_start"], p["nbr"], H * H, poly6_coef(H), S, REACH, kmat, kw)
+    bond_linearisation(p["x"], np.zeros((2, 3)), p["m"], p["rho"], p["theta"], p["q"], p["body"], p["nbr_start"],
+                       p["nbr"], H * H, poly6_coef(H), S, REACH, kmat, kw)
     k = kmat[1]
-    return np.array([[k[0], k[1], k[2]], [k[1], k[3], k[4]], [k[2], k[4], k[5]]]), kw, kmat
+    return np.array([[k[0], k[1], k[2]], [k[1], k[3], k[4]], [k[2], k[4], k[5]]]), kmat
 
 
 @pytest.mark.parametrize("r", [1.05 * S, 1.15 * S, 1.24 * S, 1.3 * S, 1.45 * S])
@@ -154,7 +154,7 @@ def test_bond_stiffness_is_the_force_derivative(r):
     t = np.array([0.0, 1.0, 0.0])
     x0 = np.zeros((2, 3))
     x0[1] = r * n
-    K, _, kmat = _bond_matrix(_bond_pair(x0))
+    K, kmat = _bond_matrix(_bond_pair(x0))
     assert np.all(kmat[0] == 0.0)  # the object row is not a row of the contact step
     eps = 1e-4 * S
 
@@ -183,7 +183,6 @@ LOAD = 9.81  # m/s^2, the pull on the hanging particle: its weight
 def _hanging_run(dt, steps, implicit):
     """A snow particle hanging 1.05 s below an object particle held at the origin, pulled down at
     ``LOAD``: the bond integrated with the implicit contacts' step, or explicitly.  Returns r(t) / s."""
-    from snowsim.physics.sintering_takahashi import bond_linearisation
     x = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.05 * S]])
     v = np.zeros((2, 3))
     g = np.array([0.0, 0.0, -LOAD])
