@@ -60,6 +60,20 @@ def test_layer_and_threads_can_be_chosen(tmp_path, layer):
     assert summary["threading"]["layer"] == layer and summary["threading"]["threads"] == 1
 
 
+def test_thread_count_from_the_environment_leaves_the_layer_free(tmp_path):
+    """$SNOWSIM_THREADS is read at import, but applying it there would launch Numba's pool and fix
+    the layer: --threading-layer then failed with "Numba already runs 'omp'"."""
+    import os
+
+    env = dict(os.environ, SNOWSIM_THREADS="1")
+    p, summary = run_summary(tmp_path, "--threading-layer", "workqueue", env=env)
+    assert p.returncode == 0, p.stderr
+    assert summary["threading"]["layer"] == "workqueue" and summary["threading"]["threads"] == 1
+    probe = "import snowsim, numba; snowsim.Simulation('dam-break'); print(numba.get_num_threads())"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=600)
+    assert done.stdout.split()[-1] == "1", done.stderr  # a Simulation applies it
+
+
 def test_bad_threading_settings_are_clear_errors(tmp_path, capsys, monkeypatch):
     code = main(["run", "snow-block", "--out", str(tmp_path / "a"), "--quiet", "--threads", "0"])
     err = capsys.readouterr().err

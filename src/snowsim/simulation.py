@@ -13,6 +13,7 @@ import math
 
 from . import model as _model
 from . import stages as _stages
+from . import threads as _threads
 from .scene import Scene, load_scene
 from .stages import SimulationError, StepData, StepStats
 from .state import CORE_FIELDS, State, merge_specs
@@ -35,6 +36,7 @@ class Simulation:
     def __init__(self, scene: Scene | str, customize=None):
         """customize: optional ``f(model, stages) -> stages``, given the model and the stage list the
         scene chose, returning the list to run (a stage of your own inserted, docs/architecture.md)."""
+        _threads.apply_pending()  # $SNOWSIM_THREADS, read at import
         if not isinstance(scene, Scene):
             scene = load_scene(scene)
         self.scene = scene

@@ -17,7 +17,10 @@ user chose otherwise:
 * a ``NUMBA_THREADING_LAYER`` set in the environment is respected as it is.
 
 The layer must be chosen before the first parallel kernel runs; ``configure``
-is called when snowsim is imported and again by the command line.  What a run
+is called when snowsim is imported and again by the command line.  Setting the thread
+count launches Numba's pool, which fixes the layer, so at import ``SNOWSIM_THREADS`` is
+only checked and kept: a ``Simulation`` applies it (``apply_pending``), after the command
+line has had its say on the layer.  What a run
 used is written to ``summary.json`` (``threading``).
 """
 
@@ -36,15 +39,21 @@ DEFAULT_PRIORITY = ["omp", "workqueue", "tbb"]
 ENV_LAYER = "SNOWSIM_THREADING_LAYER"
 ENV_THREADS = "SNOWSIM_THREADS"
 
+_pending: list[int] = []
+"""The thread count of $SNOWSIM_THREADS read at import, not yet applied (at most one entry)."""
+
 
 class ThreadingError(ValueError):
     """A threading layer or thread count that cannot be used (the message says why)."""
 
 
-def configure(layer: str | None = None, threads: int | None = None) -> None:
+def configure(layer: str | None = None, threads: int | None = None, defer: bool = False) -> None:
     """Select the threading layer (argument, else $SNOWSIM_THREADING_LAYER, else $NUMBA_THREADING_LAYER
     if set, else the first of ``DEFAULT_PRIORITY`` that loads) and the thread count (argument, else
     $SNOWSIM_THREADS, else all).
+
+    defer: keep the thread count for ``apply_pending`` instead of setting it now (which would
+    launch Numba's pool and with it fix the layer).
 
     Raises ThreadingError for an unknown layer, a thread count out of range, or a layer that
     can no longer be changed because Numba's threads are already running another one.
@@ -73,7 +82,19 @@ def configure(layer: str | None = None, threads: int | None = None) -> None:
         most = numba.config.NUMBA_NUM_THREADS
         if not 1 <= k <= most:
             raise ThreadingError(f"{source}: must be in [1, {most}] (NUMBA_NUM_THREADS), got {k}")
-        numba.set_num_threads(k)
+        _pending.clear()
+        if defer:
+            _pending.append(k)
+        else:
+            numba.set_num_threads(k)
+
+
+def apply_pending() -> None:
+    """Set the thread count ``configure(defer=True)`` kept (for this thread, as Numba counts them)."""
+    import numba
+
+    if _pending:
+        numba.set_num_threads(_pending.pop())
 
 
 def configure_at_import() -> None:
@@ -82,7 +103,7 @@ def configure_at_import() -> None:
     import warnings
 
     try:
-        configure()
+        configure(defer=True)
     except ThreadingError as e:
         warnings.warn(f"snowsim: {e}; using snowsim's default threading layer and all threads", stacklevel=3)
         _use_default_priority()
