@@ -61,15 +61,15 @@ def _window(st):
 
 
 def test_held_particles_do_not_move_and_the_film_runs_over_them():
-    sim = snowsim.Simulation(_film(duration=0.05))
+    sim = snowsim.Simulation(_film(duration=0.01))
     x0 = sim.state.by_id("x").copy()
     held = sim.state.by_id("held") == 1
     assert held.sum() == int(round((L + 0.3) / S)) * 12 * NW
-    sim.advance(0.05)
+    sim.advance(0.01)  # 50 steps
     x1, v1 = sim.state.by_id("x"), sim.state.by_id("v")
     assert np.array_equal(x1[held], x0[held])  # not a rounding's worth: they are never moved
     assert np.all(v1[held] == 0.0)
-    assert v1[~held, 0].mean() > 0.005  # the film slides down the slope (+x)
+    assert v1[~held, 0].mean() > 0.005  # the film slides down the slope (+x): measured 0.033 m/s
 
 
 def test_the_nusselt_profile_is_in_balance_with_gravity_at_the_held_floor():
@@ -161,11 +161,13 @@ def _bingham_film_surface_speed(fraction, duration):
 
 def test_a_bingham_layer_on_a_slope_flows_as_a_plug_over_its_critical_thickness():
     # tau_0 = rho g sin(theta) H / 2: the plug is the top half (h_c = H/2)
-    u_s = _bingham_film_surface_speed(0.5, 0.25)
+    # at 0.15 s (7 e-folds of the Newtonian start-up): within 1.6 % of the closed form from then on
+    # (+1.6 / +1.1 / -0.9 / +0.3 % at 0.15 / 0.2 / 0.25 / 0.3 s, -0.8 % at 0.4 s)
+    u_s = _bingham_film_surface_speed(0.5, 0.15)
     h_c = 0.5 * H
-    assert u_s == pytest.approx(GS * (H - h_c) ** 2 / (2 * MU), rel=0.05)  # measured -0.9 % (-0.8 % at 0.4 s)
+    assert u_s == pytest.approx(GS * (H - h_c) ** 2 / (2 * MU), rel=0.05)  # measured +1.6 %
     # the critical thickness that speed says (the closed form solved for h_c)
-    assert H - math.sqrt(2 * MU * u_s / GS) == pytest.approx(h_c, rel=0.10)  # measured +0.5 %
+    assert H - math.sqrt(2 * MU * u_s / GS) == pytest.approx(h_c, rel=0.10)  # measured -0.8 %
 
 
 @pytest.mark.slow

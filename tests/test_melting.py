@@ -433,6 +433,7 @@ def _restamp(first: str, t_refreeze: float = 1.6, settle: float = 0.5, density: 
     return z0 - st.x[st.body == 1, 2].min(), st
 
 
+@pytest.mark.slow  # 80-130 s (three 2.1 s runs at tolerance 1e-4); in CI its crust half is the test above
 def test_a_refrozen_footprint_deforms_less_under_the_same_second_stamp():
     """The sequence stamp, refreeze, second stamp.  The stamp's 1.9 kPa, about 6 tau_0, is near the
     bearing capacity of fresh snow (Prandtl-Skempton: about 6 tau_0 under a square footing): it

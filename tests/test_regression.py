@@ -119,6 +119,7 @@ def test_builtin_scene_frames_unchanged(name, tmp_path):
                 assert got[k][1] == pytest.approx(size, rel=1e-3, abs=1e-9), k
 
 
+@pytest.mark.slow  # 140-150 s on 2 cores, nearly all compilation: run it after a Numba upgrade or a FASTMATH change
 def test_fresh_compilation_matches_cache(tmp_path):
     """A kernel compiled in this process and the same kernel loaded from Numba's cache give the
     same bits.  Not a given: with parallel loops and the fast-math flags reassoc and nsz together,
@@ -128,7 +129,7 @@ def test_fresh_compilation_matches_cache(tmp_path):
     the cache's state, and a resumed run (new process, cached kernels) left the bits of the run it
     continued (first process, fresh kernels).  Two processes on one empty cache directory: the
     first compiles every kernel of every case and writes it, the second loads them; one frame of
-    each case (the compilation is most of the time: about 45 s and 10 s on 2 cores)."""
+    each case (the compilation is most of the time: 120-140 s and 10 s on 2 cores, 2026-12-22)."""
     import subprocess
 
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))

@@ -131,24 +131,24 @@ def test_interrupted_checkpoint_write_then_resume(reference, tmp_path, monkeypat
 
 def test_corrupt_or_foreign_checkpoint_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "snow-block", "--out", str(out), "--quiet", "--duration", str(2 / 30)]) == 0
+    assert main(["run", "dam-break", "--out", str(out), "--quiet", "--duration", str(2 / 30)]) == 0
     # another scene's run folder
     code = main(["run", "stomp", "--out", str(out), "--quiet", "--resume", "--duration", "0.1"])
     assert code == 2 and "another scene" in capsys.readouterr().err
     # the same scene, a truncated checkpoint
     data = (out / "checkpoint.npz").read_bytes()
     (out / "checkpoint.npz").write_bytes(data[: len(data) // 2])
-    code = main(["run", "snow-block", "--out", str(out), "--quiet", "--resume", "--duration", "0.1"])
+    code = main(["run", "dam-break", "--out", str(out), "--quiet", "--resume", "--duration", "0.1"])
     err = capsys.readouterr().err
     assert code == 2 and "not a readable snowsim checkpoint" in err and "Traceback" not in err
     # no checkpoint at all
     os.remove(out / "checkpoint.npz")
-    code = main(["run", "snow-block", "--out", str(out), "--quiet", "--resume", "--duration", "0.1"])
+    code = main(["run", "dam-break", "--out", str(out), "--quiet", "--resume", "--duration", "0.1"])
     assert code == 2 and "no checkpoint" in capsys.readouterr().err
 
 
 def test_resume_of_a_finished_run_without_a_longer_duration_says_so(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "snow-block", "--out", str(out), "--quiet", "--duration", str(2 / 30)]) == 0
-    code = main(["run", "snow-block", "--out", str(out), "--quiet", "--resume", "--duration", str(2 / 30)])
+    assert main(["run", "dam-break", "--out", str(out), "--quiet", "--duration", str(2 / 30)]) == 0
+    code = main(["run", "dam-break", "--out", str(out), "--quiet", "--resume", "--duration", str(2 / 30)])
     assert code == 2 and "longer --duration" in capsys.readouterr().err

@@ -34,7 +34,7 @@ def layer_available(name: str) -> bool:
 
 def run_summary(tmp_path, *extra, env=None):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "snowsim", "run", "snow-block", "--out", str(out), "--quiet",
+    cmd = [sys.executable, "-m", "snowsim", "run", "dam-break", "--out", str(out), "--quiet",
            "--duration", str(1 / 30), *extra]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     return p, (json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else None)

@@ -220,10 +220,12 @@ def _plug_run(s, duration):
 
 
 def test_bingham_plug_flow_in_a_channel_matches_the_closed_form():
-    # plug half-width z_p = tau_0 / (rho g) = H/2, H = 10 spacings, after 0.3 s (settled from 0.15 s)
-    plug, u_plug, rms = _plug_run(0.005, 0.3)
-    assert plug == pytest.approx(u_plug, rel=0.05)  # measured +1.2, +1.5 % (plain operator: +95 %, rising)
-    assert rms < 0.05  # the profile, RMS of its error / plug speed: measured 2.9 %
+    # plug half-width z_p = tau_0 / (rho g) = H/2, H = 7.5 spacings, after 0.3 s (within 2 % from 0.15 s:
+    # +0.9 / +2.1 / +2.1 / +1.0 % at 0.15 / 0.2 / 0.25 / 0.3 s).  At H = 10 spacings (the slow test below)
+    # 1.5 % and 2.9 %, at 2.2x the time
+    plug, u_plug, rms = _plug_run(0.1 / 15, 0.3)
+    assert plug == pytest.approx(u_plug, rel=0.05)  # measured +1.0 % (plain operator at H = 10: +95 %, rising)
+    assert rms < 0.05  # the profile, RMS of its error / plug speed: measured 3.5 %
 
 
 @pytest.mark.slow

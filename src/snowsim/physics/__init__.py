@@ -21,7 +21,8 @@ as code that sums the pairs in different orders (the hourglass control and the
 sintering force differed in the last bits), so a run's bits depended on whether
 its kernels had been compiled before; without nsz they agree, and every kernel
 ran within 3 % of its speed with it (interleaved, stomp, 1 thread).
-tests/test_regression.py checks fresh against cached kernels.  Deliberately not ``nnan``/``ninf``:
+tests/test_regression.py checks fresh against cached kernels (marked slow: run it with
+``-m ""`` after changing these flags or Numba).  Deliberately not ``nnan``/``ninf``:
 a NaN must still propagate so a blown-up run is caught by the step's finiteness
 check.  Results move at the float32 rounding level (relative 1e-7..1e-6).
 Measured per kernel on the stomp scene (docs/performance.md): density 1.4-1.6x,
