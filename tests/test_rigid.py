@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import snowsim
-from snowsim.rigid_bodies import mass_properties, quat_from_euler_xyz, quat_to_matrix
+from snowsim.rigid_bodies import RigidBodies, mass_properties, quat_from_euler_xyz, quat_to_matrix
 
 FAR_SNOW = [{"shape": "box", "min": [0.0, 0.0, 0.0], "max": [0.02, 0.02, 0.02]}]
 
@@ -112,6 +112,29 @@ def test_box_dropped_on_snow_comes_to_rest(make_scene):
     assert bottom > 0.6 * snow_top  # resting on (or pressed a little into) the snow
     assert b.X[0, 2] < 0.12  # it did fall
     assert np.isfinite(sim.state.x).all() and sim.stats.wall_corrections == 0
+
+
+def test_a_step_linearly_implicit_in_the_contact_damping_has_its_closed_form():
+    """Two particles at X -+ r e_x, each with an isotropic contact damping c: the cross terms of
+    D6 = sum J^T D J cancel, so one step of (M6 + dt D6) (dV, dw) = dt (F + M g, tau) is per component
+    V' = V + dt (F + M g) / (M + 2 c dt) and, about y and z, w' = dt tau / (I + 2 c r^2 dt)
+    (about x, along r, the damping has no lever: w'_x = dt tau_x / I_xx)."""
+    M, inertia, c, r, dt = 2.0, np.diag([0.1, 0.2, 0.3]), 5.0, 0.1, 0.01
+    g = np.array([0.0, 0.0, -9.81])
+    V0 = np.array([0.3, -0.2, 0.1])
+    b = RigidBodies(["b"], [[0.5, 0.5, 0.5]], [[1.0, 0.0, 0.0, 0.0]], [V0], [[0.0, 0.0, 0.0]], [M], [inertia], [[]],
+                    [False])
+    x = np.array([[0.5 - r, 0.5, 0.5], [0.5 + r, 0.5, 0.5], [0.0, 0.0, 0.0]])
+    f = np.array([[1.0, 0.5, -2.0], [1.0, -0.3, 2.0], [7.0, 7.0, 7.0]])  # the third is snow: not summed
+    damp = np.array([[c, 0.0, 0.0, c, 0.0, c]] * 3)
+    b.accumulate(x, np.array([0, 0, -1]), f, damp)
+    F = f[0] + f[1]
+    tau = np.cross(x[0] - 0.5, f[0]) + np.cross(x[1] - 0.5, f[1])
+    b.advance(dt, 0.0, g)
+    np.testing.assert_allclose(b.V[0], V0 + dt * (F + M * g) / (M + 2 * c * dt), rtol=1e-13)
+    w = dt * tau / (np.diag(inertia) + 2 * c * r**2 * dt * np.array([0.0, 1.0, 1.0]))
+    np.testing.assert_allclose(b.L[0], inertia @ w, rtol=1e-13, atol=1e-16)  # L from the start-of-step R = I
+    np.testing.assert_allclose(b.X[0], 0.5 + dt * b.V[0], rtol=1e-15)
 
 
 def test_scripted_phases(make_scene):

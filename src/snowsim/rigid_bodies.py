@@ -128,6 +128,130 @@ def body_wrench(x, body, f, X, damp, use_damp, force, torque, d6):
                 d6[b, 3 + a, 3 + c] -= S[a, 0] * DS[0, c] + S[a, 1] * DS[1, c] + S[a, 2] * DS[2, c]
 
 
+@njit(cache=True)
+def _rotation(q, R):
+    """R = the rotation matrix of the unit quaternion q (w, x, y, z), as ``quat_to_matrix``."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+
+
+@njit(cache=True)
+def _world_inertia(R, I_body, out):
+    """out = R I_body R^T: a body's inertia tensor in the world frame [kg m^2] (or its inverse, given
+    I_body^-1)."""
+    for a in range(3):
+        for c in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += (R[a, 0] * I_body[0, k] + R[a, 1] * I_body[1, k] + R[a, 2] * I_body[2, k]) * R[c, k]
+            out[a, c] = acc
+
+
+@njit(cache=True)
+def _solve_in_place(A, b):
+    """b = A^-1 b for a small dense A, Gaussian elimination with partial pivoting (A is overwritten)."""
+    n = b.shape[0]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if p != c:
+            for k in range(n):
+                A[c, k], A[p, k] = A[p, k], A[c, k]
+            b[c], b[p] = b[p], b[c]
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            for k in range(c, n):
+                A[r, k] -= f * A[c, k]
+            b[r] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        acc = b[c]
+        for k in range(c + 1, n):
+            acc -= A[c, k] * b[k]
+        b[c] = acc / A[c, c]
+
+
+@njit(cache=True)
+def integrate_bodies(dt, g, scripted, V_script, W_script, force, torque, d6, use_d6, M, I_body, I_body_inv,
+                     X, q, V, L):
+    """Advance every body over one step dt [s] in place (symplectic Euler, module docstring).
+
+    scripted (int8, per body): 1 takes the velocities V_script [m/s] and W_script [rad/s] (the script
+    phase in force, ``RigidBodies._scripted_velocity``), 0 integrates force [N] and torque [N m] (about X)
+    with gravity g [m/s^2]; with ``use_d6`` a dynamic body is linearly implicit in its implicit contacts,
+    ``(M6 + dt D6) (dV, dw) = dt (F + M g, tau)`` with M6 = diag(M, I_world) and D6 = d6[b]
+    (``body_wrench``).  Then X += dt V and q += dt/2 (0, omega) q, normalised.
+    X, q, V, L (angular momentum, world) [SI]: (nb, 3), (nb, 4), (nb, 3), (nb, 3).  One serial loop in float64
+    (a few bodies; 200 us a step in NumPy on heat-drop).
+    """
+    R = np.empty((3, 3))
+    Iw = np.empty((3, 3))
+    A = np.empty((6, 6))
+    rhs = np.empty(6)
+    w = np.empty(3)
+    for b in range(X.shape[0]):
+        _rotation(q[b], R)
+        if scripted[b] != 0:
+            V[b, 0], V[b, 1], V[b, 2] = V_script[b, 0], V_script[b, 1], V_script[b, 2]
+            w[0], w[1], w[2] = W_script[b, 0], W_script[b, 1], W_script[b, 2]
+            _world_inertia(R, I_body[b], Iw)
+            for a in range(3):
+                L[b, a] = Iw[a, 0] * w[0] + Iw[a, 1] * w[1] + Iw[a, 2] * w[2]
+        elif use_d6:
+            _world_inertia(R, I_body_inv[b], Iw)
+            w_now = np.empty(3)
+            for a in range(3):
+                w_now[a] = Iw[a, 0] * L[b, 0] + Iw[a, 1] * L[b, 1] + Iw[a, 2] * L[b, 2]
+            _world_inertia(R, I_body[b], Iw)
+            for a in range(6):
+                for c in range(6):
+                    A[a, c] = dt * d6[b, a, c]
+            for a in range(3):
+                A[a, a] += M[b]
+                for c in range(3):
+                    A[3 + a, 3 + c] += Iw[a, c]
+                rhs[a] = dt * (force[b, a] + M[b] * g[a])
+                rhs[3 + a] = dt * torque[b, a]
+            _solve_in_place(A, rhs)
+            for a in range(3):
+                V[b, a] += rhs[a]
+                w[a] = w_now[a] + rhs[3 + a]
+            for a in range(3):
+                L[b, a] = Iw[a, 0] * w[0] + Iw[a, 1] * w[1] + Iw[a, 2] * w[2]
+        else:
+            for a in range(3):
+                V[b, a] += dt * (force[b, a] / M[b] + g[a])
+                L[b, a] += dt * torque[b, a]
+            _world_inertia(R, I_body_inv[b], Iw)
+            for a in range(3):
+                w[a] = Iw[a, 0] * L[b, 0] + Iw[a, 1] * L[b, 1] + Iw[a, 2] * L[b, 2]
+        for a in range(3):
+            X[b, a] += dt * V[b, a]
+        # q += dt/2 (0, w) q, then normalised
+        qw, qx, qy, qz = q[b, 0], q[b, 1], q[b, 2], q[b, 3]
+        h = 0.5 * dt
+        nw = qw + h * (-w[0] * qx - w[1] * qy - w[2] * qz)
+        nx = qx + h * (w[0] * qw + w[1] * qz - w[2] * qy)
+        ny = qy + h * (-w[0] * qz + w[1] * qw + w[2] * qx)
+        nz = qz + h * (w[0] * qy - w[1] * qx + w[2] * qw)
+        norm = np.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        q[b, 0], q[b, 1], q[b, 2], q[b, 3] = nw / norm, nx / norm, ny / norm, nz / norm
+
+
+@njit(cache=True)
+def body_frames(q, I_body_inv, L, R, W):
+    """Per body its rotation R[b] (3, 3) and angular velocity W[b] = R I_body^-1 R^T L [rad/s]."""
+    Iw = np.empty((3, 3))
+    for b in range(q.shape[0]):
+        _rotation(q[b], R[b])
+        _world_inertia(R[b], I_body_inv[b], Iw)
+        for a in range(3):
+            W[b, a] = Iw[a, 0] * L[b, 0] + Iw[a, 1] * L[b, 1] + Iw[a, 2] * L[b, 2]
+
+
 class RigidBodies:
     """State and parameters of all bodies (arrays over bodies, float64).
 
@@ -155,6 +279,11 @@ class RigidBodies:
         self._d6 = np.zeros((self.n, 6, 6))  # contact damping per body (accumulate, implicit contacts)
         self._has_d6 = False
         self._no_damp = np.zeros((1, 6))
+        self._scripted = np.zeros(self.n, dtype=np.int8)  # per body, this step: 1 scripted, 0 dynamic
+        self._V_script = np.zeros((self.n, 3))  # the script's velocities this step [m/s], [rad/s]
+        self._W_script = np.zeros((self.n, 3))
+        self._R = np.zeros((self.n, 3, 3))  # rotations and angular velocities for set_particles
+        self._W = np.zeros((self.n, 3))
         R = self.rotations()
         for b in range(self.n):
             self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ np.asarray(omega[b], dtype=np.float64)
@@ -177,16 +306,16 @@ class RigidBodies:
             return None
         return active
 
-    def _scripted_velocity(self, b: int, k: int, t: float, w_now):
+    def _scripted_velocity(self, b: int, k: int, t: float):
         """(V, omega) of phase k at time t, blended over its ramp from the velocities the body
         had when the phase began."""
         start, v, w, ramp, _ = self.scripts[b][k]
         if self._entered[b] != k:
             self._entered[b] = k
-            self._entry[b] = (self.V[b].copy(), np.asarray(w_now, dtype=np.float64).copy())
-        if ramp <= 0.0:
-            return np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64)
-        a = min(1.0, max(0.0, (t - start) / ramp))
+            self._entry[b] = (self.V[b].copy(), self.omegas()[b].copy())
+        if ramp <= 0.0 or t - start >= ramp:  # no ramp, or past it: the phase's own velocities
+            return v, w
+        a = max(0.0, (t - start) / ramp)
         v0, w0 = self._entry[b]
         return (1 - a) * v0 + a * np.asarray(v), (1 - a) * w0 + a * np.asarray(w)
 
@@ -210,40 +339,25 @@ class RigidBodies:
         return self._d6[b] if self._has_d6 else None
 
     def advance(self, dt: float, t: float, gravity):
-        """Integrate every body over [t, t + dt]."""
-        g = np.asarray(gravity, dtype=np.float64)
-        R = self.rotations()
+        """Integrate every body over [t, t + dt]: the script phase in force at t + dt (blended over its
+        ramp) in Python, the integration itself in ``integrate_bodies``."""
+        if self.n == 0:
+            return
         for b in range(self.n):
             k = self.phase(b, t + dt)
             if k is None:
                 self._entered[b] = None  # a later phase's ramp starts from the velocities it is entered with
-            w_now = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]
-            D6 = self.damping6(b) if k is None else None
-            if D6 is not None:
-                # linearly implicit in the contacts: (M6 + dt D6) (dV, dw) = dt (F + M g, torque)
-                I_w = R[b] @ self.I_body[b] @ R[b].T
-                M6 = np.zeros((6, 6))
-                M6[:3, :3] = self.M[b] * np.eye(3)
-                M6[3:, 3:] = I_w
-                rhs = dt * np.concatenate([self.force[b] + self.M[b] * g, self.torque[b]])
-                dV = np.linalg.solve(M6 + dt * D6, rhs)
-                self.V[b] += dV[:3]
-                w = w_now + dV[3:]
-                self.L[b] = I_w @ w
-            elif k is None:
-                self.V[b] += dt * (self.force[b] / self.M[b] + g)
-                self.L[b] += dt * self.torque[b]
-                w = R[b] @ self.I_body_inv[b] @ R[b].T @ self.L[b]
+                self._scripted[b] = 0
             else:
-                self.V[b], w = self._scripted_velocity(b, k, t + dt, w_now)
-                self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ w
-            self.X[b] += dt * self.V[b]
-            q = self.q[b] + 0.5 * dt * quat_mul(np.array([0.0, *w]), self.q[b])
-            self.q[b] = q / np.linalg.norm(q)
+                self._scripted[b] = 1
+                self._V_script[b], self._W_script[b] = self._scripted_velocity(b, k, t + dt)
+        g = np.asarray(gravity, dtype=np.float64)
+        integrate_bodies(dt, g, self._scripted, self._V_script, self._W_script, self.force, self.torque, self._d6,
+                         self._has_d6, self.M, self.I_body, self.I_body_inv, self.X, self.q, self.V, self.L)
 
     def set_particles(self, body, r_local, x, v):
         """Place the object particles where the bodies are (positions and velocities)."""
         if self.n == 0:
             return
-        R = self.rotations()
-        rigid_particle_kinematics(body, r_local, self.X, R, self.V, self.omegas(R), x, v)
+        body_frames(self.q, self.I_body_inv, self.L, self._R, self._W)
+        rigid_particle_kinematics(body, r_local, self.X, self._R, self.V, self._W, x, v)
