@@ -102,6 +102,24 @@ def test_missing_file_and_unknown_builtin(tmp_path, capsys):
     assert "built-ins: " in err and "snow-block" in err
 
 
+def test_a_name_too_long_for_the_file_system_is_a_clean_error(capsys):
+    # os.stat raises OSError (ENAMETOOLONG) for it: once a traceback from load_scene
+    assert main(["validate", "x" * 400]) == 2
+    assert "no such scene file or built-in scene" in capsys.readouterr().err
+
+
+def test_a_scene_given_as_a_dict_is_validated_like_a_file():
+    tables = {"simulation": {"duration": 0.2}, "domain": {"min": [0, 0, 0], "max": [0.1, 0.1, 0.1]},
+              "regions": [{"shape": "box", "min": [0, 0, 0], "max": [0.05, 0.05, 0.05]}]}
+    sc = load_scene(tables, {"simulation": {"fps": 10}})
+    assert sc.config["simulation"]["duration"] == 0.2 and sc.config["simulation"]["fps"] == 10
+    with pytest.raises(SceneError) as e:
+        load_scene({**tables, "simulation": {"duration": -1.0}})
+    assert e.value.field == "simulation.duration" and str(e.value).startswith("<dict>")
+    with pytest.raises(SceneError, match="not a TOML table"):
+        load_scene({"simulation": {"duration": None}})
+
+
 def test_not_utf8(tmp_path, capsys):
     p = tmp_path / "bin.toml"
     p.write_bytes(b"\xff\xfe\x00name = 1")

@@ -82,26 +82,39 @@ def builtin_scenes() -> dict[str, str]:
 
 
 def _builtin_text(name: str) -> str | None:
-    p = resources.files("snowsim.scenes").joinpath(name + ".toml")
-    return p.read_text(encoding="utf-8") if p.is_file() else None
+    for p in resources.files("snowsim.scenes").iterdir():  # by name: no path from the user is opened here
+        if p.name == name + ".toml":
+            return p.read_text(encoding="utf-8")
+    return None
 
 
 # --------------------------------------------------------------------------
 # Loading
 # --------------------------------------------------------------------------
 
-def load_scene(source: str | Path, overrides: dict | None = None,
+def load_scene(source: str | Path | dict, overrides: dict | None = None,
                settings: list[tuple[str, Any]] | None = None) -> Scene:
-    """Load a scene from a TOML file path or a built-in scene name.
+    """Load a scene from a TOML file path, a built-in scene name, or a dict of the file's tables
+    (as ``tomllib.load`` gives it; named ``<dict>`` in errors).
 
     overrides: nested dict merged over the file before validation, e.g.
     ``{"simulation": {"duration": 0.1}}``.  settings: ``(key path, value)`` pairs applied after
     that (:func:`set_key`: ``"snow.temperature"``, ``"bodies[0].script[3].velocity[2]"``).
     Raises :class:`SceneError` on any problem.
     """
+    if isinstance(source, dict):
+        try:
+            text = tomli_w.dumps(source)
+        except (TypeError, ValueError) as e:
+            raise SceneError("<dict>", "", f"is not a TOML table ({e})") from None
+        return parse_scene(text, "<dict>", overrides, settings=settings)
     src = str(source)
     path = Path(src)
-    if path.is_file():
+    try:
+        is_file = path.is_file()
+    except (OSError, ValueError):  # a name too long for the file system, or with a NUL in it
+        is_file = False
+    if is_file:
         label = src
         try:
             text = path.read_text(encoding="utf-8-sig")  # a byte-order mark some editors write is not TOML
@@ -112,7 +125,11 @@ def load_scene(source: str | Path, overrides: dict | None = None,
         text = _builtin_text(src) if "/" not in src and not src.endswith(".toml") else None
         if text is None:
             names = ", ".join(builtin_scenes())
-            if path.exists():
+            try:
+                exists = path.exists()
+            except (OSError, ValueError):
+                exists = False
+            if exists:
                 raise SceneError(src, "", "is not a regular file")
             raise SceneError(src, "", f"no such scene file or built-in scene (built-ins: {names})")
         label = f"builtin:{src}"
