@@ -263,6 +263,71 @@ def test_conservative_implicit_pressure_satisfies_its_equation(dt):
     np.testing.assert_allclose(c["m"] @ solver.a_p, push, rtol=1e-9, atol=1e-12 * push[2])
 
 
+def _jacobi_eigenvalue(c, mgrad, solver, dt, k, sweeps=200):
+    """lambda_max(D^-1 A) of the conservative system on packing c by power iteration: with omega = 1 and
+    no clamp, a sweep from p gives p_new - p = D^-1 r(p), so D^-1 A x = D^-1 (r(0) - r(x))."""
+    from snowsim.physics.pressure_conservative import implicit_jacobi_sweep, pressure_gravity_acceleration
+    from snowsim.physics.pressure_implicit_euler import effective_acceleration
+
+    n = len(c["rho"])
+
+    def residual_step(y):
+        pressure_gravity_acceleration(c["rho"], y, c["nbr_start"], c["nbr"], mgrad, c["ghost_grad"], np.zeros(3),
+                                      solver.a_p)
+        effective_acceleration(solver.a_p, solver.minv, c["phase"], solver.a_eff)
+        implicit_jacobi_sweep(c["rho"], y, solver.a_eff, c["nbr_start"], c["nbr"], mgrad, c["ghost_grad"],
+                              solver.source, solver.diag, dt, 1.0 / k, 1.0, False, solver.p_new)
+        return solver.p_new - y
+
+    r0 = residual_step(np.zeros(n))
+    x = np.random.default_rng(0).standard_normal(n)
+    lam = 0.0
+    for _ in range(sweeps):
+        y = r0 - residual_step(x)
+        lam = float(x @ y / (x @ x))
+        x = y / np.linalg.norm(y)
+    return lam
+
+
+@pytest.mark.parametrize("dt", [1e-3, 5e-3, 5e-2])
+def test_the_jacobi_relaxation_keeps_omega_lambda_below_two_at_every_step(dt):
+    """Relaxed Jacobi converges only while omega lambda_max(D^-1 A) < 2.  lambda_max grows from 1
+    (small steps) to about 4 (the flow part's, here 4.03 at 2e-2 s), where the fixed omega = 0.5
+    had omega lambda = 2.02; ``ImplicitPressure.relaxation`` keeps it at most its STABILITY (1.6),
+    here at 1.4."""
+    from snowsim.physics.pressure_conservative import implicit_system
+
+    c = conservative_packing()
+    k, n = 400.0, len(c["rho"])
+    mgrad = np.zeros((len(c["nbr"]), 3))
+    pair_mass_gradients(c["x"], c["m"], c["nbr_start"], c["nbr"], c["h"] ** 2, poly6_coef(c["h"]), mgrad)
+    solver = ImplicitPressure(n, np.float64, 1e-6, 1, 5000)
+    implicit_system(c["m"], c["rho"], c["v"], c["phase"], solver.minv, c["nbr_start"], c["nbr"], mgrad,
+                    c["ghost_grad"], c["rho0"], dt, 1.0 / k, solver.source, solver.diag)
+    lam = _jacobi_eigenvalue(c, mgrad, solver, dt, k)
+    omega = ImplicitPressure.relaxation(solver.diag, 1.0 / k)
+    assert lam < ImplicitPressure.FLOW_EIGENVALUE  # the estimate the relaxation is built on
+    assert omega * lam <= ImplicitPressure.STABILITY
+    assert 0.3 < omega <= ImplicitPressure.OMEGA
+
+
+def test_snow_at_rest_stays_at_rest_with_steps_past_the_old_acoustic_limit(make_scene):
+    """A block of snow at rest on the floor, implicit pressure at acoustic Courant 5 (5 ms steps): its
+    exact solution is rest (v = 0).  The sweeps converge in a few iterations and it stays at rest
+    (measured 2.5 sweeps a step, 99th percentile speed 0.19 mm/s at 0.4 s).  With the fixed omega = 0.5
+    the sweeps diverged: 78 of 80 steps unconverged at 100 sweeps, the snow stirred to 42 mm/s."""
+    sim = snowsim.Simulation(make_scene({
+        "simulation": {"pressure_solver": "implicit", "contact_solver": "implicit", "implicit_courant": 5.0,
+                       "dt_max": 0.01, "duration": 0.4},
+        "domain": {"min": [0.0, 0.0, 0.0], "max": [0.12, 0.12, 0.15]}, "heat": {"enabled": False},
+        "regions": [{"shape": "box", "min": [0.0, 0.0, 0.0], "max": [0.12, 0.12, 0.08]}]}))
+    sim.advance(0.4)
+    s, st = sim.stats, sim.state
+    assert s.dt_max == pytest.approx(5.0 * sim.model.sph.h / sim.model.pressure.sound_speed, rel=1e-6)
+    assert s.pressure_unconverged == 0 and s.pressure_iterations < 5 * s.steps
+    assert np.percentile(np.linalg.norm(st.v, axis=1), 99) < 1e-3
+
+
 def test_implicit_pressure_tends_to_the_explicit_equation_of_state_as_dt_goes_to_zero():
     """dt -> 0: p -> k (rho - rho_0)_+, the explicit scheme's pressure.  The difference has a
     first-order part (dt rho div v*) and a second-order one (dt^2 k times the pressure Laplacian,

@@ -126,7 +126,7 @@ SIMULATION = Section(
         # implicit pressure: acoustic Courant number, dt <= implicit_courant * h / c. The Jacobi sweeps grow
         # as (c dt / h)^2; at 1.5 the stomp's adhesion metrics are those of the explicit solver, at 2.0 13 %
         # less snow sticks (docs/performance.md#what-bounds-the-time-step)
-        "implicit_courant": Field("float", 1.5, "Implicit pressure: dt <= implicit_courant * h / c, c = sqrt(stiffness) (explicit pressure: cfl applies to c instead).", "", lo=0.0, hi=100.0, lo_open=True),
+        "implicit_courant": Field("float", 1.5, "Implicit pressure: dt <= implicit_courant * h / c, c = sqrt(stiffness) (explicit pressure: cfl applies to c instead): a bound of accuracy, the pressure sweeps converge at any value (their relaxation falls with the step).", "", lo=0.0, hi=100.0, lo_open=True),
         # implicit pressure: stop when the mean |density residual| of the compressed particles is below this times rho_0
         "pressure_tolerance": Field("float", 1e-4, "Implicit pressure: stop when the mean density residual (compressed particles) is below this fraction of rho_0.", "", lo=1e-8, hi=0.1),
         # implicit pressure: bounds of the Jacobi sweeps per step

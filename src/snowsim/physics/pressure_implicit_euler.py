@@ -132,7 +132,35 @@ class ImplicitPressure:
     """
 
     OMEGA = 0.5
-    """Jacobi relaxation (IISPH's value)."""
+    """Jacobi relaxation (IISPH's value) where the system is dominated by its stiffness, at small steps."""
+
+    FLOW_EIGENVALUE = 4.5
+    """An upper estimate of lambda_max(D_f^-1 A_f) of the system's flow part (``relaxation``):
+    3.7-3.8 measured in stomp (0.6 and 1.3 s), 4.0-4.25 in heat-drop at rest, 4.03 on a jittered,
+    squeezed lattice (tests/test_implicit.py), 3.34 there with Müller's force (power iteration)."""
+
+    STABILITY = 1.6
+    """The largest omega lambda_max the relaxation allows: the sweeps diverge above 2."""
+
+    @classmethod
+    def relaxation(cls, diag, inv_k):
+        """The Jacobi relaxation omega for this step's system, from its diagonal d_i [kg/(m^3 Pa)].
+
+        Relaxed Jacobi converges only while omega lambda_max(D^-1 A) < 2.  The system is
+        ``A = I/k + dt^2 A_f`` (its stiffness and the flow the pressure drives, module docstring), so
+        ``D^-1 A`` is I for small steps and tends to ``D_f^-1 A_f``, whose largest eigenvalue is a
+        property of the particle arrangement (about 4), as the step grows.  With ``theta = k d - 1 =
+        dt^2 k d_f`` the eigenvalue follows ``(1 + lambda_f theta) / (1 + theta)`` (measured in heat-drop
+        at rest, lambda_f = 4.25: 2.45 / 3.42 / 3.87 at acoustic Courant 1 / 2 / 3 against 2.45 / 3.47 /
+        3.86 from theta = 0.81 C^2), so a fixed omega = 0.5 diverged from Courant 3.5 on (100 sweeps a
+        step, the snow at rest stirred to 6 cm/s).  The largest theta of the step sets::
+
+            omega = min(OMEGA, STABILITY (1 + theta) / (1 + FLOW_EIGENVALUE theta))
+
+        (0.5 for small steps, 0.36 for large ones).
+        """
+        theta = max(float(diag.max()) / inv_k - 1.0, 0.0) if diag.shape[0] else 0.0
+        return min(cls.OMEGA, cls.STABILITY * (1.0 + theta) / (1.0 + cls.FLOW_EIGENVALUE * theta))
 
     def __init__(self, n, dtype, tolerance, min_iterations, max_iterations):
         self.source = np.zeros(n, dtype=dtype)
@@ -148,6 +176,7 @@ class ImplicitPressure:
         self.last_iterations = 0
         self.last_error = 0.0
         self.last_converged = True
+        self.last_omega = self.OMEGA  # the relaxation of the last solve (``relaxation``)
 
     def solve(self, rho, m, v, phase, nbr_start, nbr, grad_w, rho0, stiffness, scale, clamp, dt, p):
         """Solve for the end-of-step pressure p [Pa] of Müller's force (in place; its contents are the
@@ -169,9 +198,11 @@ class ImplicitPressure:
         def acceleration(p, out):
             pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, out)
 
+        omega = self.last_omega = self.relaxation(self.diag, inv_k)
+
         def sweep(p, a_eff, p_new):
             return pressure_jacobi_sweep(rho, p, a_eff, nbr_start, nbr, grad_w, self.source, self.diag, dt, inv_k,
-                                         self.OMEGA, clamp, p_new)
+                                         omega, clamp, p_new)
 
         return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, p)
 
@@ -186,9 +217,11 @@ class ImplicitPressure:
         def acceleration(p, out):
             pc.pressure_gravity_acceleration(rho, p, nbr_start, nbr, mgrad, ghost_grad, ZERO3, out)
 
+        omega = self.last_omega = self.relaxation(self.diag, inv_k)
+
         def sweep(p, a_eff, p_new):
             return pc.implicit_jacobi_sweep(rho, p, a_eff, nbr_start, nbr, mgrad, ghost_grad, self.source, self.diag,
-                                            dt, inv_k, self.OMEGA, clamp, p_new)
+                                            dt, inv_k, omega, clamp, p_new)
 
         return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, p)
 
