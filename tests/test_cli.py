@@ -92,6 +92,7 @@ def test_unconverged_implicit_solves_are_reported(tmp_path, capsys):
     bad = summary["pressure_solver"]["unconverged_steps"]
     assert code == 0 and summary["status"] == "completed"
     assert 0 < bad <= summary["steps"] and summary["pressure_solver"]["iterations_max"] == 1
+    assert 0.3 < summary["pressure_solver"]["relaxation_min"] <= 0.5  # ImplicitPressure.relaxation
     assert f"in {bad} of {summary['steps']} steps" in err and "simulation.pressure_max_iterations" in err
 
 

@@ -40,6 +40,7 @@ class StepStats:
     pressure_iterations: int = 0
     pressure_iterations_max: int = 0
     pressure_unconverged: int = 0
+    pressure_relaxation_min: float = math.inf  # the smallest Jacobi relaxation omega of a step
     wall_corrections: int = 0
     limiter_counts: dict = field(default_factory=dict)
 

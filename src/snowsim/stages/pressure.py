@@ -180,6 +180,7 @@ class ImplicitPressureSolve(Stage):
         s.pressure_iterations += it
         s.pressure_iterations_max = max(s.pressure_iterations_max, it)
         s.pressure_unconverged += 0 if self.solver.last_converged else 1
+        s.pressure_relaxation_min = min(s.pressure_relaxation_min, self.solver.last_omega)
 
     def _solve(self, state, step: StepData) -> int:
         """Müller's system; returns the sweeps."""
