@@ -151,7 +151,7 @@ class ImplicitPressure:
         ``D^-1 A`` is I for small steps and tends to ``D_f^-1 A_f``, whose largest eigenvalue is a
         property of the particle arrangement (about 4), as the step grows.  With ``theta = k d - 1 =
         dt^2 k d_f`` the eigenvalue follows ``(1 + lambda_f theta) / (1 + theta)`` (measured in heat-drop
-        at rest, lambda_f = 4.25: 2.45 / 3.42 / 3.87 at acoustic Courant 1 / 2 / 3 against 2.45 / 3.47 /
+        at rest, lambda_f = 4.25: 2.45 / 3.42 / 3.87 at acoustic Courant 1 / 2 / 3 against 2.45 / 3.48 /
         3.86 from theta = 0.81 C^2), so a fixed omega = 0.5 diverged from Courant 3.5 on (100 sweeps a
         step, the snow at rest stirred to 6 cm/s).  The largest theta of the step sets::
 
