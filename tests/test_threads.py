@@ -72,6 +72,10 @@ def test_thread_count_from_the_environment_leaves_the_layer_free(tmp_path):
     probe = "import snowsim, numba; snowsim.Simulation('dam-break'); print(numba.get_num_threads())"
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=600)
     assert done.stdout.split()[-1] == "1", done.stderr  # a Simulation applies it
+    # so does a mesh's voxelisation (a parallel kernel) run before any Simulation, as particle_count does
+    probe = "import snowsim, numba; snowsim.load_scene('stomp').particle_count(); print(numba.get_num_threads())"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=600)
+    assert done.stdout.split()[-1] == "1", done.stderr
 
 
 def test_bad_threading_settings_are_clear_errors(tmp_path, capsys, monkeypatch):

@@ -215,6 +215,9 @@ def voxelise(vertices: np.ndarray, faces: np.ndarray, spacing: float, scale=(1.0
     axes = [off[a] + spacing * np.arange(-1, n[a] + 1) for a in range(3)]
     g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     tri = np.ascontiguousarray((v - centre)[np.asarray(faces)])
+    from .threads import apply_pending
+
+    apply_pending()  # $SNOWSIM_THREADS, when this runs before the first Simulation (Scene.particle_count)
     inside = (winding_numbers(np.ascontiguousarray(g), tri) > 0.5).reshape(n[0] + 2, n[1] + 2, n[2] + 2)
     inside[0, :, :] = inside[-1, :, :] = False
     inside[:, 0, :] = inside[:, -1, :] = False
