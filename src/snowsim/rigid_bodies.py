@@ -150,6 +150,13 @@ def _world_inertia(R, I_body, out):
 
 
 @njit(cache=True)
+def _mat3_vec(Mt, x, out):
+    """out = Mt x for a 3x3 Mt and 3-vector x (out must not be x)."""
+    for a in range(3):
+        out[a] = Mt[a, 0] * x[0] + Mt[a, 1] * x[1] + Mt[a, 2] * x[2]
+
+
+@njit(cache=True)
 def _solve_in_place(A, b):
     """b = A^-1 b for a small dense A, Gaussian elimination with partial pivoting (A is overwritten)."""
     n = b.shape[0]
@@ -192,19 +199,17 @@ def integrate_bodies(dt, g, scripted, V_script, W_script, force, torque, d6, use
     A = np.empty((6, 6))
     rhs = np.empty(6)
     w = np.empty(3)
+    w_now = np.empty(3)
     for b in range(X.shape[0]):
         _rotation(q[b], R)
         if scripted[b] != 0:
             V[b, 0], V[b, 1], V[b, 2] = V_script[b, 0], V_script[b, 1], V_script[b, 2]
             w[0], w[1], w[2] = W_script[b, 0], W_script[b, 1], W_script[b, 2]
             _world_inertia(R, I_body[b], Iw)
-            for a in range(3):
-                L[b, a] = Iw[a, 0] * w[0] + Iw[a, 1] * w[1] + Iw[a, 2] * w[2]
+            _mat3_vec(Iw, w, L[b])
         elif use_d6:
             _world_inertia(R, I_body_inv[b], Iw)
-            w_now = np.empty(3)
-            for a in range(3):
-                w_now[a] = Iw[a, 0] * L[b, 0] + Iw[a, 1] * L[b, 1] + Iw[a, 2] * L[b, 2]
+            _mat3_vec(Iw, L[b], w_now)
             _world_inertia(R, I_body[b], Iw)
             for a in range(6):
                 for c in range(6):
@@ -219,15 +224,13 @@ def integrate_bodies(dt, g, scripted, V_script, W_script, force, torque, d6, use
             for a in range(3):
                 V[b, a] += rhs[a]
                 w[a] = w_now[a] + rhs[3 + a]
-            for a in range(3):
-                L[b, a] = Iw[a, 0] * w[0] + Iw[a, 1] * w[1] + Iw[a, 2] * w[2]
+            _mat3_vec(Iw, w, L[b])
         else:
             for a in range(3):
                 V[b, a] += dt * (force[b, a] / M[b] + g[a])
                 L[b, a] += dt * torque[b, a]
             _world_inertia(R, I_body_inv[b], Iw)
-            for a in range(3):
-                w[a] = Iw[a, 0] * L[b, 0] + Iw[a, 1] * L[b, 1] + Iw[a, 2] * L[b, 2]
+            _mat3_vec(Iw, L[b], w)
         for a in range(3):
             X[b, a] += dt * V[b, a]
         # q += dt/2 (0, w) q, then normalised
@@ -248,8 +251,7 @@ def body_frames(q, I_body_inv, L, R, W):
     for b in range(q.shape[0]):
         _rotation(q[b], R[b])
         _world_inertia(R[b], I_body_inv[b], Iw)
-        for a in range(3):
-            W[b, a] = Iw[a, 0] * L[b, 0] + Iw[a, 1] * L[b, 1] + Iw[a, 2] * L[b, 2]
+        _mat3_vec(Iw, L[b], W[b])
 
 
 class RigidBodies:

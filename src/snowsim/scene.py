@@ -81,6 +81,15 @@ def builtin_scenes() -> dict[str, str]:
     return out
 
 
+def _path_test(test) -> bool:
+    """``test()`` (``Path.is_file``, ``Path.exists``), False where the name cannot be a path at all: too
+    long for the file system, or with a NUL in it (``os.stat`` raises)."""
+    try:
+        return test()
+    except (OSError, ValueError):
+        return False
+
+
 def _builtin_text(name: str) -> str | None:
     for p in resources.files("snowsim.scenes").iterdir():  # by name: no path from the user is opened here
         if p.name == name + ".toml":
@@ -110,11 +119,7 @@ def load_scene(source: str | Path | dict, overrides: dict | None = None,
         return parse_scene(text, "<dict>", overrides, settings=settings)
     src = str(source)
     path = Path(src)
-    try:
-        is_file = path.is_file()
-    except (OSError, ValueError):  # a name too long for the file system, or with a NUL in it
-        is_file = False
-    if is_file:
+    if _path_test(path.is_file):
         label = src
         try:
             text = path.read_text(encoding="utf-8-sig")  # a byte-order mark some editors write is not TOML
@@ -125,11 +130,7 @@ def load_scene(source: str | Path | dict, overrides: dict | None = None,
         text = _builtin_text(src) if "/" not in src and not src.endswith(".toml") else None
         if text is None:
             names = ", ".join(builtin_scenes())
-            try:
-                exists = path.exists()
-            except (OSError, ValueError):
-                exists = False
-            if exists:
+            if _path_test(path.exists):
                 raise SceneError(src, "", "is not a regular file")
             raise SceneError(src, "", f"no such scene file or built-in scene (built-ins: {names})")
         label = f"builtin:{src}"

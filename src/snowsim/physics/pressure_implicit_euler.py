@@ -198,13 +198,11 @@ class ImplicitPressure:
         def acceleration(p, out):
             pressure_gravity_acceleration(rho, p, nbr_start, nbr, grad_w, scale, ZERO3, out)
 
-        omega = self.last_omega = self.relaxation(self.diag, inv_k)
-
-        def sweep(p, a_eff, p_new):
+        def sweep(p, a_eff, omega, p_new):
             return pressure_jacobi_sweep(rho, p, a_eff, nbr_start, nbr, grad_w, self.source, self.diag, dt, inv_k,
                                          omega, clamp, p_new)
 
-        return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, p)
+        return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, inv_k, p)
 
     def solve_conservative(self, m, rho, v, phase, nbr_start, nbr, mgrad, ghost_grad, rho0, stiffness, clamp, dt, p):
         """As ``solve``, for the energy-conserving force of ``pressure_conservative``: mgrad[k] = m_j
@@ -217,17 +215,17 @@ class ImplicitPressure:
         def acceleration(p, out):
             pc.pressure_gravity_acceleration(rho, p, nbr_start, nbr, mgrad, ghost_grad, ZERO3, out)
 
-        omega = self.last_omega = self.relaxation(self.diag, inv_k)
-
-        def sweep(p, a_eff, p_new):
+        def sweep(p, a_eff, omega, p_new):
             return pc.implicit_jacobi_sweep(rho, p, a_eff, nbr_start, nbr, mgrad, ghost_grad, self.source, self.diag,
                                             dt, inv_k, omega, clamp, p_new)
 
-        return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, p)
+        return self._iterate(acceleration, sweep, v, phase, rho0, clamp, dt, inv_k, p)
 
-    def _iterate(self, acceleration, sweep, v, phase, rho0, clamp, dt, p):
-        """The Jacobi iterations on the system already in source/diag: acceleration(p, out) writes the
-        pressure acceleration, sweep(p, a_eff, p_new) returns (sum |r|, active count)."""
+    def _iterate(self, acceleration, sweep, v, phase, rho0, clamp, dt, inv_k, p):
+        """The Jacobi iterations on the system already in source/diag, relaxed by ``relaxation``:
+        acceleration(p, out) writes the pressure acceleration, sweep(p, a_eff, omega, p_new) returns
+        (sum |r|, active count)."""
+        omega = self.last_omega = self.relaxation(self.diag, inv_k)
         clamp_start(p, clamp)
         target = self.tol * rho0
         it = 0
@@ -235,7 +233,7 @@ class ImplicitPressure:
         while it < self.max_iter:
             acceleration(p, self.a_p)
             effective_acceleration(self.a_p, self.minv, phase, self.a_eff)
-            err_sum, count = sweep(p, self.a_eff, self.p_new)
+            err_sum, count = sweep(p, self.a_eff, omega, self.p_new)
             p[:] = self.p_new
             it += 1
             err = err_sum / count if count > 0 else 0.0
