@@ -123,9 +123,9 @@ SIMULATION = Section(
         # time integration of the pressure (same equation of state): "explicit" (symplectic Euler, dt bound
         # by the sound speed) or "implicit" (backward Euler, pressure_implicit_euler; dt bound by |v| only)
         "pressure_solver": Field("choice", "explicit", "'explicit': pressure from the start-of-step density, dt <= cfl * h / (c + |v|max); 'implicit': backward Euler (relaxed Jacobi, pressure_implicit_euler), dt <= cfl * spacing / |v|max and implicit_courant * h / c.", choices=("explicit", "implicit")),
-        # implicit pressure: acoustic Courant number, dt <= implicit_courant * h / c. The Jacobi sweeps grow
-        # as (c dt / h)^2; at 1.5 the stomp's adhesion metrics are those of the explicit solver, at 2.0 13 %
-        # less snow sticks (docs/performance.md#what-bounds-the-time-step)
+        # implicit pressure: acoustic Courant number, dt <= implicit_courant * h / c. At 1.5 the stomp's
+        # adhesion metrics are those of the explicit solver, at 2.0 13 % less snow sticks
+        # (docs/performance.md#what-bounds-the-time-step)
         "implicit_courant": Field("float", 1.5, "Implicit pressure: dt <= implicit_courant * h / c, c = sqrt(stiffness) (explicit pressure: cfl applies to c instead): a bound of accuracy, the pressure sweeps converge at any value (their relaxation falls with the step).", "", lo=0.0, hi=100.0, lo_open=True),
         # implicit pressure: stop when the mean |density residual| of the compressed particles is below this times rho_0
         "pressure_tolerance": Field("float", 1e-4, "Implicit pressure: stop when the mean density residual (compressed particles) is below this fraction of rho_0.", "", lo=1e-8, hi=0.1),
