@@ -93,6 +93,10 @@ class State:
     ``eta_of_v``: True when ``eta`` holds the effective viscosity of the current ``v`` (left by an
     implicit viscosity solve that updated eta from its solved velocity), so the next step need not
     recompute it.
+
+    ``viscosity_reference``: what the implicit viscosity solve carries from step to step besides the
+    fields, ``[rz, age, dt]``: the preconditioned residual at v* it last measured its tolerance against,
+    how many steps ago, and at which dt [s] (``ImplicitViscosity.solve``); checkpointed with the fields.
     """
 
     def __init__(self, specs: dict[str, FieldSpec], arrays: dict[str, np.ndarray], bodies: RigidBodies):
@@ -103,6 +107,7 @@ class State:
         self.time = 0.0
         self.steps = 0
         self.eta_of_v = False
+        self.viscosity_reference = [0.0, 0, 0.0]
 
     @classmethod
     def allocate(cls, specs: dict[str, FieldSpec], n: int, real, initial: dict, bodies: RigidBodies) -> State:

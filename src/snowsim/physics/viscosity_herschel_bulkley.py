@@ -49,6 +49,20 @@ from .integrator_symplectic_euler import dirichlet_rows, zero_rows
 from .sym3 import add_isotropic_outer, scaled_or_identity, store6, sym3_apply, sym3_inverse
 from .viscosity_hourglass_ganzenmuller2015 import XI_HALF
 
+REFERENCE_STEPS = 8
+"""How many steps the implicit solve may measure its tolerance against the residual at v* of an
+earlier step instead of its own (``ImplicitViscosity.solve``, ``reference``): in a steady flow
+that residual moves by a few per cent a step (heat-drop at rest: 4.1-4.9e2, 25 steps), and not
+measuring it saves one operator application of the 4-8 of a quiet step."""
+
+REFERENCE_WARM = 0.25
+"""The warm start's residual (r.z) must be below this share of the reference for the step to count
+as steady: the start from v* (whose residual is about the reference) would not win, and only
+the reference was needed from it."""
+
+REFERENCE_DT = 0.05
+"""... and dt within this share of the reference's (the residual at v* changes with dt)."""
+
 GAMMA_FLOOR = 1e-12
 """Shear rates below this [1/s] are treated as this (avoids 0/0)."""
 
@@ -615,7 +629,7 @@ class ImplicitViscosity:
         return rz, it
 
     def solve(self, m, rho, eta, nbr_start, nbr, grad_w, dt, v_star, u, phase, a_prev=None, contact=None,
-              yield_law=None, eta_updates=0, held=None, noslip=None):
+              yield_law=None, eta_updates=0, held=None, noslip=None, reference=None):
         """Overwrite u with the solution; v_star is the right-hand side velocity.
 
         Rows with phase OBJECT keep u = v* (object particles; viscosity does not
@@ -630,8 +644,16 @@ class ImplicitViscosity:
         acceleration of the previous step (same particle order): the solve then
         starts from u = v* + dt a_prev when that residual is smaller (warm
         start; in a slowly changing flow it is much smaller), and a_prev is
-        overwritten with this step's (u - v*)/dt.  The result is shifted so that
-        the snow's momentum equals that of v*.  Returns the iteration count;
+        overwritten with this step's (u - v*)/dt.
+
+        reference, if given with a_prev, is ``[rz, age, dt]`` carried between steps by the caller
+        (``State.viscosity_reference``; ``[0.0, 0, 0.0]``: none yet): the residual at v* (r.z) of the
+        step ``age`` steps back, at that dt.  While it is younger than ``REFERENCE_STEPS``, dt is
+        within ``REFERENCE_DT`` of its own and the warm start's residual is below ``REFERENCE_WARM``
+        of it, the tolerance is taken relative to it and the residual at v* is not measured (one
+        operator application fewer); otherwise it is measured, and becomes the reference.
+
+        The result is shifted so that the snow's momentum equals that of v*.  Returns the iteration count;
         ``last_converged`` says whether the tolerance was met.
 
         contact, if given, is the (n, 6) matrix C of the implicit contacts
@@ -662,23 +684,61 @@ class ImplicitViscosity:
         self._use_ac = contact is not None
         self._ac = contact if contact is not None else self._no_ac
         self.op.preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.pinv)
-        u[:] = v_star
-        self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-        rz, bb = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z, self.p)
+        ref = reference
+        if (a_prev is not None and ref is not None and ref[0] > 0.0 and ref[1] < REFERENCE_STEPS
+                and abs(dt - ref[2]) <= REFERENCE_DT * ref[2]):
+            # a steady flow: start from the warm guess, measured against a recent step's residual at v*
+            rz, bb = self._start(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u, a_prev, dt)
+            if rz <= REFERENCE_WARM * ref[0]:
+                ref[1] += 1
+                return self._finish(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u, phase, a_prev,
+                                    yield_law, eta_updates, held, rz, max((self.tol**2) * ref[0], self.floor * bb))
+            self._keep()  # not steady after all: measure at v* too, and keep the better start
+            rz_warm = rz
+            rz, bb = self._start(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u)
+        else:
+            rz_warm = None
+            rz, bb = self._start(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u)
+        if ref is not None:
+            ref[0], ref[1], ref[2] = rz, 0, dt
         # stop when the preconditioned residual has dropped by ``tol`` relative to the
         # residual at u = v* (the viscous force at v*), or is at the rounding level of b
         target = max((self.tol**2) * rz, self.floor * bb)
         if a_prev is not None and rz > target:
-            self._r0[:], self._z0[:], self._p0[:] = self.r, self.z, self.p  # the start from v*, kept
-            warm_guess(v_star, a_prev, dt, given, u)
-            self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
-            rz_warm, _ = cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z,
-                                 self.p)
-            if rz_warm < rz:
+            if rz_warm is None:  # the start from v* kept, the warm guess measured
+                self._keep()
+                rz_warm, _ = self._start(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u, a_prev, dt)
+                self._swap()
+            if rz_warm < rz:  # the kept start is the warm one
+                self._swap()
+                warm_guess(v_star, a_prev, dt, given, u)
                 rz = rz_warm
-            else:  # the old change is no help (e.g. right after an impact): start from v* again
+            else:  # the old change is no help (e.g. right after an impact): start from v*
                 u[:] = v_star
-                self.r[:], self.z[:], self.p[:] = self._r0, self._z0, self._p0
+        return self._finish(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u, phase, a_prev, yield_law,
+                            eta_updates, held, rz, target)
+
+    def _start(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u, a_prev=None, dt=0.0):
+        """u = v* (or the warm guess v* + dt a_prev) and r, z, p of that start; returns (r.z, b.P b)."""
+        if a_prev is None:
+            u[:] = v_star
+        else:
+            warm_guess(v_star, a_prev, dt, given, u)
+        self._apply(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, u, self.ap)
+        return cg_init(m, v_star, inv_dt, self._use_ac, self._ac, self.ap, self.pinv, given, self.r, self.z, self.p)
+
+    def _keep(self):
+        """Keep r, z, p of the current start while another is measured."""
+        self._r0[:], self._z0[:], self._p0[:] = self.r, self.z, self.p
+
+    def _swap(self):
+        """Exchange the current start's r, z, p with the kept ones."""
+        self.r, self._r0 = self._r0, self.r
+        self.z, self._z0 = self._z0, self.z
+        self.p, self._p0 = self._p0, self.p
+
+    def _finish(self, m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u, phase, a_prev, yield_law,
+                eta_updates, held, rz, target):
         rz, it = self._iterate(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, u, rz, target, 0)
         self.last_eta_updates = 0
         for _ in range(eta_updates if yield_law is not None else 0):

@@ -216,7 +216,7 @@ class ImplicitViscositySolve(Stage):
         it = solver.solve(state.m, state.rho, state.eta, step.nbr_start, step.nbr, step.grad_v, step.dt, step.v_star,
                           state.v, state.phase, state.a_visc if p.warm_start else None,
                           step.contacts.amat if step.contacts is not None else None, self.law, p.eta_updates,
-                          state.held if self.held else None, step.noslip)
+                          state.held if self.held else None, step.noslip, state.viscosity_reference)
         state.eta_of_v = solver.last_eta_updates > 0
         s = step.stats
         s.eta_updates += solver.last_eta_updates
