@@ -34,6 +34,9 @@ def test_neighbour_list_equals_brute_force(seed, dtype, cells_per_h):
     got = {(i, int(j)) for i in range(n) for j in nb[ns[i]:ns[i + 1]]}
     assert got == brute_pairs(xs.astype(np.float64), h) or got == brute_pairs(xs, dtype(h))
     assert grid.stride > 51  # the 51 coincident points overflowed the first 48 slots: the rescan ran
+    # moved counts the particles that change slot; sorted input is the identity, and CellSort skips it
+    assert grid.moved == int((perm != np.arange(n)).sum()) > 0
+    assert np.array_equal(grid.sort(xs), np.arange(n)) and grid.moved == 0
 
 
 def test_a_particle_with_exactly_stride_neighbours_keeps_them_all():

@@ -54,7 +54,8 @@ def counting_sort(cell_of, counts, cell_start, perm):
     """Stable counting sort of particles by cell, parallel over particle chunks.
 
     counts: scratch, shape (nchunks, ncells) int64; cell_start: out, (ncells+1,);
-    perm: out, (n,): perm[k] = old index of the particle that goes to slot k.
+    perm: out, (n,): perm[k] = old index of the particle that goes to slot k.  Returns how many
+    particles change slot (0: perm is the identity, the particles are in cell order already).
     """
     n = cell_of.shape[0]
     nchunks, ncells = counts.shape
@@ -73,12 +74,15 @@ def counting_sort(cell_of, counts, cell_start, perm):
             counts[c, k] = total
             total += cnt
     cell_start[ncells] = total
+    moved = 0
     for c in prange(nchunks):
         row = counts[c]
         for i in range(c * size, min(n, (c + 1) * size)):
             k = cell_of[i]
+            moved += 1 if row[k] != i else 0
             perm[row[k]] = i
             row[k] += 1
+    return moved
 
 
 @njit(parallel=True, cache=True)
@@ -192,6 +196,7 @@ class NeighbourGrid:
         self.cell_start = np.zeros(ncells + 1, dtype=np.int64)
         self.cell_of = np.zeros(n, dtype=np.int64)
         self.perm = np.zeros(n, dtype=np.int64)
+        self.moved = n  # particles the last sort moved
         self.nbr_count = np.zeros(n, dtype=np.int64)
         self.nbr_start = np.zeros(n + 1, dtype=np.int64)
         self.stride = 48  # slots per particle in the scan; grows when a particle has more neighbours
@@ -200,9 +205,10 @@ class NeighbourGrid:
         self.h2 = dtype(h * h)
 
     def sort(self, x):
-        """Compute the permutation into cell order (``self.perm``) for positions x."""
+        """Compute the permutation into cell order (``self.perm``) for positions x and return it;
+        ``self.moved`` is how many particles it moves (0: the identity, nothing to permute)."""
         assign_cells(x, self.lo, self.inv_cell, self.dims, self.cell_of)
-        counting_sort(self.cell_of, self.counts, self.cell_start, self.perm)
+        self.moved = counting_sort(self.cell_of, self.counts, self.cell_start, self.perm)
         return self.perm
 
     def build(self, x):

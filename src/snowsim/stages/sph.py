@@ -75,7 +75,9 @@ class CellSort(Stage):
         self._scratch: dict[str, np.ndarray] = {}
 
     def apply(self, state, step: StepData):
-        state.permute(self.grid.sort(state.x), self._scratch)  # the buffers swap roles every step
+        perm = self.grid.sort(state.x)
+        if self.grid.moved:  # 0: every particle is in its slot already (heat-drop at rest: every step)
+            state.permute(perm, self._scratch)  # the buffers swap roles
         step.nbr_start, step.nbr = self.grid.build(state.x)
 
 
