@@ -55,10 +55,11 @@ earlier step instead of its own (``ImplicitViscosity.solve``, ``reference``): in
 that residual moves by a few per cent a step (heat-drop at rest: 4.1-4.9e2, 25 steps), and not
 measuring it saves one operator application of the 4-8 of a quiet step."""
 
-REFERENCE_WARM = 0.25
+REFERENCE_WARM = 0.01
 """The warm start's residual (r.z) must be below this share of the reference for the step to count
-as steady: the start from v* (whose residual is about the reference) would not win, and only
-the reference was needed from it."""
+as steady (heat-drop at rest: 0.5-2e-4; right after the impact, where the warm start still wins
+but the flow changes, 0.01-0.3): the start from v*, whose residual is about the reference, would
+not win, and only the reference was needed from it."""
 
 REFERENCE_DT = 0.05
 """... and dt within this share of the reference's (the residual at v* changes with dt)."""
