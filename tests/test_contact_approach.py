@@ -45,24 +45,31 @@ def test_approach_time_is_the_closed_form():
     assert t[0] == pytest.approx(f * d / 0.8, rel=1e-12)
 
 
-def _box_height(courant, factor, until=0.3):
-    """heat-drop's box centre height [m] at ``until`` (at rest on the snow from about 0.1 s)."""
+def _box_height(courant, factor, start=0.2, until=0.3):
+    """heat-drop's box centre height [m], the mean of 11 samples from ``start`` to ``until`` (on the
+    snow from about 0.1 s; it rocks by some 30 um from one sample to the next, so one sample is
+    noisier than what the limit changes)."""
     sim = snowsim.Simulation(snowsim.load_scene("heat-drop", {"simulation": {
         "implicit_courant": courant, "approach_factor": factor}}))
-    sim.advance(until)
-    return float(sim.state.bodies.X[0, 2]), sim
+    sim.advance(start)
+    z = [sim.state.bodies.X[0, 2]]
+    for _ in range(10):
+        sim.advance((until - start) / 10)
+        z.append(sim.state.bodies.X[0, 2])
+    return float(np.mean(z)), sim
 
 
 def test_impact_converges_with_the_approach_factor_at_3_ms():
     """The box (0.8 m/s at impact) comes to rest where 0.75 ms steps (f = 0.005) put it: at 3 ms
     within f d (the depth the limit lets a step skip) for f = 0.02, closer for f = 0.01; without
-    the limit 3 ms steps sink it more than 4 f d deeper (1.2 mm measured; 0.46 mm at 1.5 ms)."""
+    the limit 3 ms steps sink it more than 4 f d deeper (measured 2026-12-22 over 0.2-0.3 s:
+    0.16, 0.09 and 1.21 mm deeper; at 0.3 s alone 0.20, 0.14 mm)."""
     z_ref, ref = _box_height(0.75, 0.005)
     d = 2.0 * ref.model.contacts.radius
     z_02, sim = _box_height(3.0, 0.02)
     z_01, _ = _box_height(3.0, 0.01)
     z_off, _ = _box_height(3.0, 0.0)
     assert sim.stats.limiter_counts.get("approach", 0) > 0  # the limit bound some steps of the impact
-    assert abs(z_02 - z_ref) <= 0.02 * d  # measured 0.12 mm
-    assert abs(z_01 - z_ref) < abs(z_02 - z_ref)  # measured 0.02 mm
+    assert abs(z_02 - z_ref) <= 0.02 * d
+    assert abs(z_01 - z_ref) < abs(z_02 - z_ref)
     assert z_ref - z_off > 4 * 0.02 * d
