@@ -76,6 +76,9 @@ def test_a_steady_step_measures_its_tolerance_against_a_recent_residual_at_v_sta
     from snowsim.physics.viscosity_herschel_bulkley import REFERENCE_STEPS, REFERENCE_WARM
 
     sim = _resting_block(make_scene)
+    # the 40 steps of the settling block took some recent references, and summary.json counts them
+    taken = sim.stats.viscosity_reference_steps
+    assert 0 < taken < 40 and sim.summary(1.0)["viscosity_solver"]["reference_steps"] == taken
     dt = sim.evaluate().dt
     # without a reference it measures the residual at v* and records it
     ref = [0.0, 0, 0.0]

@@ -254,6 +254,7 @@ def summary(sim, wall_time: float, status: str = "completed", reason: str = "", 
             "iterations_max": s.cg_iterations_max,
             "unconverged_steps": s.cg_unconverged,
             "eta_updates_mean": s.eta_updates / s.steps if s.steps else 0.0,
+            "reference_steps": s.viscosity_reference_steps,
         },
         "pressure_solver": {
             "iterations_mean": s.pressure_iterations / s.steps if s.steps else 0.0,

@@ -598,6 +598,7 @@ class ImplicitViscosity:
         self.last_iterations = 0
         self.last_converged = True
         self.last_eta_updates = 0
+        self.last_reference_reused = False  # the last solve took its tolerance from a recent step (``reference``)
         self._no_ac = np.zeros((1, 6), dtype=dtype)
         self._given = np.zeros(n, dtype=np.int8)  # 1: a row whose velocity is given (dirichlet_rows)
         self._noslip = None  # the no-slip extension of held rows (wall_noslip_adami2012), per solve
@@ -686,12 +687,14 @@ class ImplicitViscosity:
         self._ac = contact if contact is not None else self._no_ac
         self.op.preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, self._use_ac, self._ac, self.pinv)
         ref = reference
+        self.last_reference_reused = False
         if (a_prev is not None and ref is not None and ref[0] > 0.0 and ref[1] < REFERENCE_STEPS
                 and abs(dt - ref[2]) <= REFERENCE_DT * ref[2]):
             # a steady flow: start from the warm guess, measured against a recent step's residual at v*
             rz, bb = self._start(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u, a_prev, dt)
             if rz <= REFERENCE_WARM * ref[0]:
                 ref[1] += 1
+                self.last_reference_reused = True
                 return self._finish(m, rho, eta, nbr_start, nbr, grad_w, inv_dt, given, v_star, u, phase, a_prev,
                                     yield_law, eta_updates, held, rz, max((self.tol**2) * ref[0], self.floor * bb))
             self._keep()  # not steady after all: measure at v* too, and keep the better start

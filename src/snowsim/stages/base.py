@@ -37,6 +37,7 @@ class StepStats:
     cg_iterations_max: int = 0
     cg_unconverged: int = 0
     eta_updates: int = 0
+    viscosity_reference_steps: int = 0  # implicit viscosity solves measured against a recent step's residual at v*
     pressure_iterations: int = 0
     pressure_iterations_max: int = 0
     pressure_unconverged: int = 0

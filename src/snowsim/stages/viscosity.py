@@ -220,6 +220,7 @@ class ImplicitViscositySolve(Stage):
         state.eta_of_v = solver.last_eta_updates > 0
         s = step.stats
         s.eta_updates += solver.last_eta_updates
+        s.viscosity_reference_steps += 1 if solver.last_reference_reused else 0
         s.cg_iterations += it
         s.cg_iterations_max = max(s.cg_iterations_max, it)
         s.cg_unconverged += 0 if solver.last_converged else 1
