@@ -8,6 +8,7 @@ bodies' script state, the solvers' warm starts (pressure, viscous change) and
 the carried eta, so any of those missing shows up as a changed frame.
 """
 
+import copy
 import hashlib
 import json
 import os
@@ -152,3 +153,19 @@ def test_resume_of_a_finished_run_without_a_longer_duration_says_so(tmp_path, ca
     assert main(["run", "dam-break", "--out", str(out), "--quiet", "--duration", str(2 / 30)]) == 0
     code = main(["run", "dam-break", "--out", str(out), "--quiet", "--resume", "--duration", str(2 / 30)])
     assert code == 2 and "longer --duration" in capsys.readouterr().err
+
+
+def test_a_deep_copy_of_a_simulation_continues_as_the_original():
+    """copy.deepcopy(sim) (to branch a run, e.g. for a parameter study from one state) gives a
+    simulation that steps bit-identically with the original and leaves the original alone.  A stage
+    that kept a lambda closing over its buffers made the copy write its contact forces into the
+    original's buffer: 0.13 mm between the two boxes 0.1 s later."""
+    a = snowsim.Simulation(snowsim.load_scene("heat-drop"))
+    a.advance(0.1)  # the box on the snow: contacts, bonds, implicit solves all active
+    b = copy.deepcopy(a)
+    for _ in range(15):
+        a.step()
+        b.step()
+    for name in a.state.specs:
+        np.testing.assert_array_equal(getattr(b.state, name), getattr(a.state, name), err_msg=name)
+    np.testing.assert_array_equal(b.state.bodies.X, a.state.bodies.X)

@@ -96,11 +96,12 @@ class ContactStart(Stage):
         self.b.v0[:] = state.v
 
 
-def _acc_target(buffers):
-    """Where contact accelerations go: the state's acc (explicit contacts) or the implicit buffer."""
-    if buffers is None:
-        return lambda state: state.acc
-    return lambda state: buffers.acc_c
+def _acc_target(buffers, state):
+    """Where contact accelerations go: the state's acc (explicit contacts) or the implicit buffer.
+    (A function of the stage's buffers, not a closure kept on the stage: ``copy.deepcopy`` of a
+    Simulation copies attributes but not what a lambda closes over, and a copied simulation wrote
+    its contact forces into the original's buffer.)"""
+    return state.acc if buffers is None else buffers.acc_c
 
 
 class WallContacts(Stage):
@@ -113,12 +114,12 @@ class WallContacts(Stage):
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers | None = None):
         self.sph, self.c, self.b = sph, contact, buffers
-        self._target = _acc_target(buffers)
+        self._buffers = buffers
 
     def apply(self, state, step: StepData):
         sph, c = self.sph, self.c
         wall_contact_acceleration(state.x, state.v, state.m, sph.lo, sph.hi, sph.walled, state.radius, c.k_r, c.zeta,
-                                  c.wall_friction, c.zeta_t, self._target(state))
+                                  c.wall_friction, c.zeta_t, _acc_target(self._buffers, state))
 
     def limits(self, state, step):
         if self.b is not None:
@@ -136,7 +137,7 @@ class PairContacts(Stage):
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers | None = None):
         self.sph, self.c = sph, contact
-        self._target = _acc_target(buffers)
+        self._buffers = buffers
 
     def allocate(self, n, real):
         self._force_obj = np.zeros((n, 3), dtype=real)
@@ -146,7 +147,7 @@ class PairContacts(Stage):
         c = self.c
         f = c.approach_factor
         coupling_forces(state.x, state.v, state.m, state.phase, state.friction, step.nbr_start, step.nbr, state.radius,
-                        c.k_r, c.zeta, c.zeta_t, self._target(state), self._force_obj, f,
+                        c.k_r, c.zeta, c.zeta_t, _acc_target(self._buffers, state), self._force_obj, f,
                         self._t_approach if f > 0.0 else None)
         step.object_force = self._force_obj
 
