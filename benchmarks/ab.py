@@ -10,7 +10,8 @@ process, JIT warmed inside it) ``--rounds`` times and reports each pair's
 ratio (steps/s; CPU time per step of all threads, less disturbed by other
 tenants of the machine; wall seconds per simulated second, which also counts
 a change of the time step) and the median ratios.  Options after ``--`` go to bench_scene.py
-(default ``--warm 0.6 --window 0.05 --reps 5``).
+(default ``--warm 0.6 --window 0.05 --reps 5``).  A whole run (what the speed targets are about:
+the impact and the settling included) is ``-- --warm 0.002 --window 1.998 --reps 1``.
 """
 
 from __future__ import annotations
