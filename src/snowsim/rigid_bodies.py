@@ -291,7 +291,9 @@ class RigidBodies:
             self.L[b] = R[b] @ self.I_body[b] @ R[b].T @ np.asarray(omega[b], dtype=np.float64)
 
     def rotations(self) -> np.ndarray:
-        return np.array([quat_to_matrix(q) for q in self.q]).reshape(-1, 3, 3)
+        """The bodies' rotation matrices, (nb, 3, 3) (``body_frames``, the kernel the step uses)."""
+        body_frames(self.q, self.I_body_inv, self.L, self._R, self._W)
+        return self._R.copy()
 
     def omegas(self, R=None) -> np.ndarray:
         R = self.rotations() if R is None else R
