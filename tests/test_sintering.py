@@ -137,9 +137,9 @@ def _bond_force(p):
 
 def _bond_matrix(p):
     """(K of the snow particle as 3x3, kmat of both rows) from ``bond_linearisation``."""
-    kmat, kw = np.zeros((2, 6)), np.zeros((2, 3))
+    kmat, kw, cmat, cw = np.zeros((2, 6)), np.zeros((2, 3)), np.zeros((2, 6)), np.zeros((2, 3))
     bond_linearisation(p["x"], np.zeros((2, 3)), p["m"], p["rho"], p["theta"], p["q"], p["body"], p["nbr_start"],
-                       p["nbr"], H * H, poly6_coef(H), S, REACH, kmat, kw)
+                       p["nbr"], H * H, poly6_coef(H), S, REACH, 0.5, kmat, kw, cmat, cw)
     k = kmat[1]
     return np.array([[k[0], k[1], k[2]], [k[1], k[3], k[4]], [k[2], k[4], k[5]]]), kmat
 
@@ -180,15 +180,17 @@ def test_bond_stiffness_is_the_force_derivative(r):
 LOAD = 9.81  # m/s^2, the pull on the hanging particle: its weight
 
 
-def _hanging_run(dt, steps, implicit):
-    """A snow particle hanging 1.05 s below an object particle held at the origin, pulled down at
-    ``LOAD``: the bond integrated with the implicit contacts' step, or explicitly.  Returns r(t) / s."""
-    x = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.05 * S]])
+def _hanging_run(dt, steps, implicit, zeta=0.0, v0=(0.0, 0.0, 0.0), r0=1.05 * S):
+    """A snow particle hanging r0 below an object particle held at the origin, pulled down at
+    ``LOAD``, starting at velocity v0: the bond integrated with the implicit contacts' step (its
+    dashpot at damping ratio zeta), or explicitly.  Returns the positions (steps, 3) [m]."""
+    x = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -r0]])
     v = np.zeros((2, 3))
+    v[1] = v0
     g = np.array([0.0, 0.0, -LOAD])
     phase = np.array([OBJECT, SNOW], np.int8)
     walled = np.zeros(6, np.int8)
-    rs = []
+    xs = []
     for _ in range(steps):
         p = _bond_pair(x)
         acc, acc_c = np.zeros((2, 3)), np.zeros((2, 3))
@@ -198,20 +200,36 @@ def _hanging_run(dt, steps, implicit):
         v_other = v.copy()
         v_other[1] += dt * g
         if implicit:
-            kmat, kw = np.zeros((2, 6)), np.zeros((2, 3))
+            kmat, kw, cmat, cw = np.zeros((2, 6)), np.zeros((2, 3)), np.zeros((2, 6)), np.zeros((2, 3))
             bond_linearisation(x, v, p["m"], p["rho"], p["theta"], p["q"], p["body"], p["nbr_start"], p["nbr"],
-                               H * H, poly6_coef(H), S, REACH, kmat, kw)
+                               H * H, poly6_coef(H), S, REACH, zeta, kmat, kw, cmat, cw)
             out, amat, minv = np.zeros((2, 3)), np.zeros((2, 6)), np.zeros((2, 6))
             implicit_contact_velocity(x, v, v_other, p["m"], phase, np.zeros(2), p["nbr_start"], p["nbr"],
                                       np.full(2, S / 2), 400.0, 0.5, 1.0, -np.ones(3), np.ones(3), walled, 0.0, acc_c,
-                                      dt, out, amat, minv, kmat, kw)
+                                      dt, out, amat, minv, kmat, kw, cmat, cw)
             v[1] = out[1]
         else:
             v[1] = v_other[1] + dt * acc_c[1]
         x[1] += dt * v[1]
-        rs.append(np.linalg.norm(x[1] - x[0]) / S)
-    return np.array(rs)
+        xs.append(x[1].copy())
+    return np.array(xs)
 
+
+def _bond_coefficient(q=Q_BOND):
+    """C of the pull |F| = C b (h^2 - r^2)^3 of ``_bond_pair`` at theta = 1 (T = 0 °C) [N/m^7]."""
+    m, rho = 4e-4, 400.0
+    return poly6_coef(H) * 2 * q * 2 * 1.0 * (m / rho) ** 2 / 4
+
+
+def _rest_distance():
+    """r* of the hanging particle, F(r*) = m LOAD on the rising half of the band (bisection) [m]."""
+    c, m = _bond_coefficient(), 4e-4
+    F = lambda r: c * (r - S) * (H * H - r * r) ** 3  # noqa: E731
+    lo, hi = S, 1.25 * S
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if F(mid) < m * LOAD else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def test_hanging_bond_is_stable_at_large_steps():
@@ -220,18 +238,90 @@ def test_hanging_bond_is_stable_at_large_steps():
     stiffness k = dF/dr at r*, stable for dt < 2 sqrt(m / k); at 1.5x that step the explicit
     particle tears off (r beyond the break distance), the implicit one settles at r* (backward
     Euler damps the spring) within 1e-4 s."""
-    m, rho, q = 4e-4, 400.0, Q_BOND
-    c = poly6_coef(H) * 2 * q * 2 * 1.0 * (m / rho) ** 2 / 4  # theta = 1 (T = 0 °C)
-    F = lambda r: c * (r - S) * (H * H - r * r) ** 3  # noqa: E731
-    lo, hi = S, 1.25 * S
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if F(mid) < m * LOAD else (lo, mid)
-    r_star = 0.5 * (lo + hi)
+    m, c, r_star = 4e-4, _bond_coefficient(), _rest_distance()
     k = c * (H * H - r_star**2) ** 2 * ((H * H - r_star**2) - 6 * r_star * (r_star - S))
     dt = 1.5 * 2 * np.sqrt(m / k)
-    explicit = _hanging_run(dt, 200, implicit=False)
+    explicit = np.linalg.norm(_hanging_run(dt, 200, implicit=False), axis=1) / S
     assert explicit.max() > REACH / S  # torn off
-    implicit = _hanging_run(dt, 200, implicit=True)
+    implicit = np.linalg.norm(_hanging_run(dt, 200, implicit=True), axis=1) / S
     assert implicit.max() < REACH / S
     np.testing.assert_allclose(implicit[-20:], r_star / S, atol=1e-4)
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.02, 0.05])
+def test_bond_dashpot_damps_a_sway_across_the_bond_as_a_damped_oscillator(zeta):
+    """Across the bond the hanging particle is a pendulum on its pull: the geometric stiffness
+    k_t = F(r*) / r* = m LOAD / r*.  Pushed sideways at v0 it follows the damped oscillator
+    m x'' = -k_t x - c x',  x(t) = v0 / w_d exp(-c t / 2m) sin(w_d t),  w_d^2 = k_t / m - (c / 2m)^2,
+    with the dashpot c = 2 zeta sqrt(k_s m) of the neck's secant stiffness k_s = |F| / b = C (h^2 -
+    r*^2)^3 (module docstring of sintering_takahashi).  zeta = 0 is the paper's undamped bond: a
+    sway that only the integrator's damping takes out (backward Euler's, at the rate w^2 dt / 2:
+    over one and a half periods at dt = T / 4000, 0.7 % of the amplitude).  The run follows the
+    closed form within 2 % of v0 / w."""
+    m, c_f, r_star = 4e-4, _bond_coefficient(), _rest_distance()
+    k_t = m * LOAD / r_star
+    c = 2 * zeta * np.sqrt(c_f * (H * H - r_star**2) ** 3 * m)
+    gamma = c / (2 * m)
+    w = np.sqrt(k_t / m)
+    w_d = np.sqrt(w * w - gamma * gamma)
+    dt = 2 * np.pi / w / 4000
+    v0 = 1e-4 * S * w  # an amplitude of 1e-4 s: the pendulum's small-angle regime
+    xs = _hanging_run(dt, 6000, implicit=True, zeta=zeta, v0=(v0, 0.0, 0.0), r0=r_star)
+    t = dt * np.arange(1, 6001)
+    ref = v0 / w_d * np.exp(-gamma * t) * np.sin(w_d * t)
+    np.testing.assert_allclose(xs[:, 0], ref, atol=0.02 * v0 / w)
+    if zeta > 0:  # the damping is the dashpot's: far from the undamped swing
+        undamped = v0 / w * np.sin(w * t)
+        assert np.abs(xs[:, 0] - undamped).max() > 0.2 * v0 / w
+
+
+def test_bond_dashpot_never_holds_more_than_the_bonds_pull():
+    """The dashpot's force across the bond is capped at the bond's pull, c_eff = min(c, k_t s / |v_t|)
+    (k_t s = |F| s / r <= |F|), as the contacts' friction is capped at mu f_n: slow sway is damped
+    at c, but snow torn sideways off the sole at metres per second feels no more than the neck's
+    strength.  Checked on cw = c_eff (v_t), the dashpot's start-of-step force."""
+    x = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.1 * S]])
+    p = _bond_pair(x)
+    f = np.linalg.norm(_bond_force(p))
+    k_t = f / (1.1 * S)
+    zeta = 0.5
+    c = 2 * zeta * np.sqrt(_bond_coefficient() * (H * H - (1.1 * S) ** 2) ** 3 * 4e-4)
+    for vt in (1e-4, 1e-2, 1.0, 3.0):
+        v = np.zeros((2, 3))
+        v[1] = (vt, 0.0, 0.5 * vt)  # across the bond and along it (the dashpot acts across only)
+        kmat, kw, cmat, cw = np.zeros((2, 6)), np.zeros((2, 3)), np.zeros((2, 6)), np.zeros((2, 3))
+        bond_linearisation(x, v, p["m"], p["rho"], p["theta"], p["q"], p["body"], p["nbr_start"], p["nbr"], H * H,
+                           poly6_coef(H), S, REACH, zeta, kmat, kw, cmat, cw)
+        expected = min(c * vt, k_t * S)
+        np.testing.assert_allclose(cw[1], [expected, 0.0, 0.0], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(cmat[1], [expected / vt, 0, 0, expected / vt, 0, 0], rtol=1e-9, atol=1e-12)
+        assert np.all(cw[0] == 0.0) and np.all(cmat[0] == 0.0)  # the object row is not a row of the step
+    assert c * 3.0 > 5 * k_t * S  # the cap binds at the knock's speeds
+
+
+def _box_sway(ratio):
+    """heat-drop to 1.0 s (Courant 3) with the bonds' damping ratio: the box's rms horizontal
+    speed over 0.6-1.0 s [m/s] and its centre's horizontal excursion there [m]."""
+    sim = snowsim.Simulation(snowsim.load_scene("heat-drop", {"sintering": {"damping_ratio": ratio}}))
+    st = sim.state
+    sim.advance(0.6)
+    speeds, xs = [], []
+    while st.time < 1.0 - 1e-9:
+        sim.step(1.0)
+        speeds.append(np.linalg.norm(st.bodies.V[0, :2]))
+        xs.append(st.bodies.X[0, :2].copy())
+    xs = np.array(xs)
+    return float(np.sqrt(np.mean(np.square(speeds)))), float(np.linalg.norm(xs.max(0) - xs.min(0)))
+
+
+def test_a_box_resting_on_its_bonds_comes_to_rest():
+    """heat-drop's box lands tilted and then rests on the pull of its bonds to the warm snow (no
+    snow-box pair in contact).  Across the bonds it is a pendulum on that pull (about 50 N/m on
+    0.077 kg, a 0.2 s period) that only the bonds' dashpot damps: the body is a free-slip
+    boundary for the snow's viscosity.  Undamped (damping_ratio 0, the paper's bonds) it sways
+    by millimetres at centimetres per second for seconds; damped it rests (below 1 mm/s and
+    0.2 mm; measured 0.06 mm/s and 0.02 mm, against 16 mm/s and 2.4 mm)."""
+    speed, span = _box_sway(0.5)
+    assert speed < 1e-3 and span < 2e-4
+    speed0, span0 = _box_sway(0.0)
+    assert speed0 > 1e-2 and span0 > 1e-3

@@ -260,6 +260,8 @@ SINTERING = Section(
         "warm_limit": Field("float", 0.0, "Temperature from which the sintering activity is 1.", "°C", lo=-273.15, hi=100.0),
         # break distance beyond contact, as a fraction of the spacing: b_ij = max(0, min(r - s, (1 + reach) s - r))
         "reach": Field("float", 0.5, "Break distance beyond contact as a fraction of the spacing: b_ij = max(0, min(r_ij - s, (1 + reach) s - r_ij)).", "", lo=0.0, hi=1.0, lo_open=True),
+        # implicit contacts: each bond to a body as a spring and dashpot, c_ij = 2 zeta sqrt(k_ij m_ij); 0: the paper's
+        "damping_ratio": Field("float", 0.0, "Implicit contacts: a dashpot across each snow-body bond, c_ij = 2 zeta sqrt(k_ij m_ij) with k_ij = |F_ij| / b_ij the neck's secant stiffness and m_ij the pair's mean mass (a fraction of critical, as the contacts' domain.wall.damping_ratio), its force capped at the bond's pull; 0 is the paper's undamped bond, on which a body resting on its bonds keeps swaying (heat-drop sets 0.5; docs/physics.md#bond-damping). The explicit contacts keep the undamped bonds.", "", lo=0.0, hi=10.0),
     },
 )
 

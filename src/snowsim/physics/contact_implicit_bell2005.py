@@ -68,7 +68,8 @@ def _add9(s, e):
 
 @njit(parallel=True, cache=True)
 def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, lo, hi,
-                              walled, wall_friction, acc_c, dt, v_out, amat, minv, kmat=None, kw=None):
+                              walled, wall_friction, acc_c, dt, v_out, amat, minv, kmat=None, kw=None, cmat=None,
+                              cw=None):
     """v_out[i] = v_i + dv_i for snow particles (see the module docstring), v_out[i] = v_other_i for objects [m/s].
 
     v: velocities at the start of the step (the contacts are linearised about them); v_other: the
@@ -81,7 +82,8 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
     pressure's) passes the contacts as A_i^-1 dv' (``pressure_implicit_euler``).
     kmat, kw (None: none): further springs to the objects, taken in the same step -- the bonds
     of ``sintering_takahashi.bond_linearisation``: A_i += dt^2 kmat_i / m_i, b_i -= dt^2 kw_i / m_i
-    (their start-of-step force is in acc_c).
+    (their start-of-step force is in acc_c); cmat, cw (with kmat): their dashpots, A_i += dt cmat_i / m_i,
+    b_i -= dt cw_i / m_i.
     """
     for i in prange(x.shape[0]):
         if phase[i] == OBJECT:
@@ -133,6 +135,10 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
             c = dt * dt / mi
             e = _add9(e, (c * kmat[i, 0], c * kmat[i, 1], c * kmat[i, 2], c * kmat[i, 3], c * kmat[i, 4],
                           c * kmat[i, 5], -c * kw[i, 0], -c * kw[i, 1], -c * kw[i, 2]))
+            if cmat is not None:
+                c = dt / mi
+                e = _add9(e, (c * cmat[i, 0], c * cmat[i, 1], c * cmat[i, 2], c * cmat[i, 3], c * cmat[i, 4],
+                              c * cmat[i, 5], -c * cw[i, 0], -c * cw[i, 1], -c * cw[i, 2]))
         # solve the symmetric 3x3 system A dv = b
         store6(amat, i, e)
         store6(minv, i, sym3_inverse(e[0], e[1], e[2], e[3], e[4], e[5]))

@@ -44,6 +44,19 @@ definite; the falling half of the band and the break stay explicit.  The transve
 part is the geometric stiffness of a pull |F| at distance r.  m dv_i = dt [F_i -
 dt K_i (v_i - u_j + dv_i)] is then stable at any step for a particle held by its bond
 (tests/test_sintering.py).
+
+The bond is a spring without loss, and a body is a free-slip boundary for the snow's viscosity,
+so a body resting on its bonds alone swayed across them for seconds (heat-drop's box: +-2 mm at
+up to 5 cm/s; docs/physics.md#bond-damping).  With the implicit contacts each snow-body bond
+therefore also has a dashpot across it (a Kelvin-Voigt neck)::
+
+    F_d = -c_eff (I - n n^T) (v_i - v_j),   c = 2 zeta sqrt(k_s m_ij),   k_s = |F| / b = C' (h^2 - r^2)^3
+    c_eff = min(c, k_t s / |v_t|)
+
+(zeta = ``sintering.damping_ratio``, m_ij the pair's mean mass, C' the pull's coefficient): across
+the bond only, so the pull-off stays the spring law's, and capped like the contacts' Coulomb
+friction, so that it never holds more than the bond's pull (a jerk still tears snow off).  It
+enters the contact step and the body's damping as ``dt K`` does.
 """
 
 import math
@@ -130,10 +143,11 @@ def sintering_acceleration(x, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_
 
 
 @njit(inline="always", cache=True)
-def bond_stiffness(x, m, rho, theta, q, i, j, h2, poly6_coef, contact, reach):
-    """The bond of pair (i, j) as a spring: (k_n, k_t, n_x, n_y, n_z) with K_ij = k_n n n^T +
-    k_t (I - n n^T) [N/m] its stiffness against a displacement of i (j held), n = x_ij / r
-    (module docstring); all 0 outside the band contact < r < reach."""
+def bond_stiffness(x, m, rho, theta, q, i, j, h2, poly6_coef, contact, reach, zeta):
+    """The bond of pair (i, j) as a spring and dashpot: (k_n, k_t, n_x, n_y, n_z, c) with K_ij = k_n n n^T +
+    k_t (I - n n^T) [N/m] its stiffness against a displacement of i (j held), n = x_ij / r, and c =
+    2 zeta sqrt(k_s m_ij) [N s/m] its damping (k_s = |F| / b the neck's secant stiffness, m_ij the
+    pair's mean mass; module docstring); all 0 outside the band contact < r < reach."""
     dx = x[i, 0] - x[j, 0]
     dy = x[i, 1] - x[j, 1]
     dz = x[i, 2] - x[j, 2]
@@ -144,13 +158,30 @@ def bond_stiffness(x, m, rho, theta, q, i, j, h2, poly6_coef, contact, reach):
     b = min(rise, fall)
     d = h2 - r2
     if b <= 0.0 or d <= 0.0:
-        return 0.0, 0.0, 1.0, 0.0, 0.0
+        return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0
     c = (0.25 * poly6_coef * (q[i] + q[j]) * (theta[i] + theta[j]) * m[i] / rho[i] * m[j] / rho[j])
     slope = 1.0 if rise < fall else -1.0  # db/dr
-    f = c * b * d * d * d  # the pull |F|
+    ks = c * d * d * d  # |F| / b
+    f = ks * b  # the pull |F|
     kn = c * d * d * (slope * d - 6.0 * r * b)  # d|F|/dr
     inv_r = 1.0 / r
-    return max(kn, 0.0), f * inv_r, dx * inv_r, dy * inv_r, dz * inv_r
+    damping = 2.0 * zeta * math.sqrt(ks * 0.5 * (m[i] + m[j]))
+    return max(kn, 0.0), f * inv_r, dx * inv_r, dy * inv_r, dz * inv_r, damping
+
+
+@njit(inline="always", cache=True)
+def dashpot(c, kt, contact, nx, ny, nz, wx, wy, wz):
+    """The bond's dashpot across it at the relative velocity w [m/s]: min(c, |F| / |w_t|) [N s/m], the
+    viscous coefficient c capped so that its force stays below the bond's pull |F| (>= kt s), as the
+    contacts' friction min(k_t, mu f_n / |v_t|): it stills a swaying body but cannot hold snow that a
+    jerk tears off."""
+    wn = wx * nx + wy * ny + wz * nz
+    tx, ty, tz = wx - wn * nx, wy - wn * ny, wz - wn * nz
+    vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+    cap = kt * contact  # a lower bound of |F| = kt r in the band
+    if c * vt > cap:
+        return cap / vt
+    return c
 
 
 @njit(inline="always", cache=True)
@@ -161,40 +192,58 @@ def spring_apply(kn, kt, nx, ny, nz, wx, wy, wz):
 
 
 @njit(parallel=True, cache=True)
-def bond_linearisation(x, v, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, kmat, kw):
-    """Per snow particle i, the stiffness of its bonds to object particles and its pull on them:
-    kmat[i] = sum_j K_ij (xx, xy, xz, yy, yz, zz) [N/m], kw[i] = sum_j K_ij (v_i - v_j) [N/s]
+def bond_linearisation(x, v, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, zeta, kmat, kw,
+                       cmat, cw):
+    """Per snow particle i, the stiffness and damping of its bonds to object particles and their pull:
+    kmat[i] = sum_j K_ij (xx, xy, xz, yy, yz, zz) [N/m], kw[i] = sum_j K_ij (v_i - v_j) [N/s],
+    cmat[i] = sum_j c_ij (I - n n^T) [N s/m], cw[i] = sum_j c_ij (I - n n^T) (v_i - v_j) [N]
     (``bond_stiffness``; v: the start-of-step velocities).  Object rows are 0.  The implicit
-    contacts add dt^2 kmat / m to their matrix and -dt^2 kw / m to their right-hand side."""
+    contacts add (dt^2 kmat + dt cmat) / m to their matrix and -(dt^2 kw + dt cw) / m to their
+    right-hand side."""
     for i in prange(x.shape[0]):
         k0 = k1 = k2 = k3 = k4 = k5 = 0.0
+        c0 = c1 = c2 = c3 = c4 = c5 = 0.0
         wx = wy = wz = 0.0
+        ux = uy = uz = 0.0
         if body[i] < 0:
             for k in range(nbr_start[i], nbr_start[i + 1]):
                 j = nbr[k]
                 if body[j] < 0:
                     continue
-                kn, kt, nx, ny, nz = bond_stiffness(x, m, rho, theta, q, i, j, h2, poly6_coef, contact, reach)
+                kn, kt, nx, ny, nz, c = bond_stiffness(x, m, rho, theta, q, i, j, h2, poly6_coef, contact, reach,
+                                                       zeta)
                 e = normal_tangential(kn, kt, nx, ny, nz)
                 k0, k1, k2 = k0 + e[0], k1 + e[1], k2 + e[2]
                 k3, k4, k5 = k3 + e[3], k4 + e[4], k5 + e[5]
-                ex, ey, ez = spring_apply(kn, kt, nx, ny, nz, v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2])
+                rx, ry, rz = v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2]
+                c = dashpot(c, kt, contact, nx, ny, nz, rx, ry, rz)
+                e = normal_tangential(0.0, c, nx, ny, nz)
+                c0, c1, c2 = c0 + e[0], c1 + e[1], c2 + e[2]
+                c3, c4, c5 = c3 + e[3], c4 + e[4], c5 + e[5]
+                ex, ey, ez = spring_apply(kn, kt, nx, ny, nz, rx, ry, rz)
                 wx += ex
                 wy += ey
                 wz += ez
+                ex, ey, ez = spring_apply(0.0, c, nx, ny, nz, rx, ry, rz)
+                ux += ex
+                uy += ey
+                uz += ez
         kmat[i, 0], kmat[i, 1], kmat[i, 2], kmat[i, 3], kmat[i, 4], kmat[i, 5] = k0, k1, k2, k3, k4, k5
+        cmat[i, 0], cmat[i, 1], cmat[i, 2], cmat[i, 3], cmat[i, 4], cmat[i, 5] = c0, c1, c2, c3, c4, c5
         kw[i, 0], kw[i, 1], kw[i, 2] = wx, wy, wz
+        cw[i, 0], cw[i, 1], cw[i, 2] = ux, uy, uz
 
 
 @njit(parallel=True, cache=True)
-def bond_reaction(x, v, v_new, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, dt, force_obj,
-                  damp):
-    """force_obj[i] += the implicit part of the bonds on object particle i [N]; damp[i] += dt sum_j K_ij [N s/m].
+def bond_reaction(x, v, v_new, m, rho, theta, q, body, nbr_start, nbr, h2, poly6_coef, contact, reach, zeta, dt,
+                  force_obj, damp):
+    """force_obj[i] += the implicit part of the bonds on object particle i [N]; damp[i] += sum_j (dt K_ij + C_ij)
+    [N s/m], C_ij = c_ij (I - n n^T) the bond's dashpot.
 
     v: start-of-step velocities, v_new: the snow's velocities after the step's solves.  Snow
-    particle j received -dt K_ij (v_j - v_i + dv_j) on top of the bond's start-of-step force
-    (``bond_linearisation``); the object particle i takes the opposite, and ``-dt K_ij dv_i``
-    more if its own velocity changes by dv_i (damp, for ``RigidBodies.advance``; as
+    particle j received -(dt K_ij + C_ij) (v_j - v_i + dv_j) on top of the bond's start-of-step
+    force (``bond_linearisation``); the object particle i takes the opposite, and ``-(dt K_ij +
+    C_ij) dv_i`` more if its own velocity changes by dv_i (damp, for ``RigidBodies.advance``; as
     ``contact_implicit_bell2005.implicit_contact_reaction``).  Snow rows are not touched.
     """
     for i in prange(x.shape[0]):
@@ -206,7 +255,10 @@ def bond_reaction(x, v, v_new, m, rho, theta, q, body, nbr_start, nbr, h2, poly6
             j = nbr[k]
             if body[j] >= 0:
                 continue
-            kn, kt, nx, ny, nz = bond_stiffness(x, m, rho, theta, q, j, i, h2, poly6_coef, contact, reach)
+            kn, kt, nx, ny, nz, c = bond_stiffness(x, m, rho, theta, q, j, i, h2, poly6_coef, contact, reach, zeta)
+            c = dashpot(c, kt, contact, nx, ny, nz, v[j, 0] - v[i, 0], v[j, 1] - v[i, 1], v[j, 2] - v[i, 2])
+            kn = dt * kn  # the spring over the step and the dashpot across the bond: dt K + c (I - n n^T)
+            kt = dt * kt + c
             wx = v_new[j, 0] - v[i, 0]  # (v_j - v_i) + dv_j
             wy = v_new[j, 1] - v[i, 1]
             wz = v_new[j, 2] - v[i, 2]
@@ -217,12 +269,12 @@ def bond_reaction(x, v, v_new, m, rho, theta, q, body, nbr_start, nbr, h2, poly6
             e = normal_tangential(kn, kt, nx, ny, nz)
             d0, d1, d2 = d0 + e[0], d1 + e[1], d2 + e[2]
             d3, d4, d5 = d3 + e[3], d4 + e[4], d5 + e[5]
-        force_obj[i, 0] += dt * fx
-        force_obj[i, 1] += dt * fy
-        force_obj[i, 2] += dt * fz
-        damp[i, 0] += dt * d0
-        damp[i, 1] += dt * d1
-        damp[i, 2] += dt * d2
-        damp[i, 3] += dt * d3
-        damp[i, 4] += dt * d4
-        damp[i, 5] += dt * d5
+        force_obj[i, 0] += fx
+        force_obj[i, 1] += fy
+        force_obj[i, 2] += fz
+        damp[i, 0] += d0
+        damp[i, 1] += d1
+        damp[i, 2] += d2
+        damp[i, 3] += d3
+        damp[i, 4] += d4
+        damp[i, 5] += d5

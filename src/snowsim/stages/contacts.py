@@ -65,10 +65,11 @@ class ImplicitContactBuffers:
     """What the stages of the implicit contacts share: the explicit contact accelerations at the
     start of the step (acc_c [m/s^2], (n, 3)), the start-of-step velocities (v0 [m/s], (n, 3)),
     the object particles' contact damping (damp [N s/m], (n, 6)) and, with bonds to bodies
-    (``stages.sintering``), the bonds' stiffness kmat [N/m], (n, 6), and pull kw [N/s], (n, 3)
+    (``stages.sintering``), the bonds' stiffness kmat [N/m], (n, 6), pull kw [N/s], (n, 3), damping
+    cmat [N s/m], (n, 6), and its start-of-step force cw [N], (n, 3)
     (``sintering_takahashi.bond_linearisation``; None without)."""
 
-    kmat = kw = None
+    kmat = kw = cmat = cw = None
 
     def allocate(self, n, real, bonds=False):
         self.acc_c = np.zeros((n, 3), dtype=real)
@@ -77,6 +78,8 @@ class ImplicitContactBuffers:
         if bonds:
             self.kmat = np.zeros((n, 6), dtype=real)
             self.kw = np.zeros((n, 3), dtype=real)
+            self.cmat = np.zeros((n, 6), dtype=real)
+            self.cw = np.zeros((n, 3), dtype=real)
 
 
 class ContactStart(Stage):
@@ -181,7 +184,7 @@ class ImplicitContactSolve(Stage):
         implicit_contact_velocity(state.x, b.v0, step.v_star, state.m, state.phase, state.friction, step.nbr_start,
                                   step.nbr, state.radius, c.k_r, c.zeta, c.zeta_t, sph.lo, sph.hi, sph.walled,
                                   c.wall_friction, b.acc_c, step.dt, v_out, self._lin.amat, self._lin.minv, b.kmat,
-                                  b.kw)
+                                  b.kw, b.cmat, b.cw)
         self._v_out = step.v_star  # the two velocity buffers swap roles
         step.v_star = v_out
         step.contacts = self._lin

@@ -18,19 +18,21 @@ class SinteringParams:
     """Sintering (static).
 
     cold_limit, warm_limit [°C]: the activity theta(T) rises from 0 to 1 between them; contact:
-    the contact distance s [m]; reach: the break distance (1 + sintering.reach) s [m].
+    the contact distance s [m]; reach: the break distance (1 + sintering.reach) s [m]; damping:
+    the bonds to bodies' damping ratio zeta (implicit contacts only).
     """
 
     cold_limit: float
     warm_limit: float
     contact: float
     reach: float
+    damping: float
 
     @classmethod
     def from_config(cls, c: dict, sph: SPHParams) -> SinteringParams:
         si = c["sintering"]
         return cls(cold_limit=si["cold_limit"], warm_limit=si["warm_limit"], contact=sph.spacing,
-                   reach=(1.0 + si["reach"]) * sph.spacing)
+                   reach=(1.0 + si["reach"]) * sph.spacing, damping=si["damping_ratio"])
 
 
 class Sintering(Stage):
@@ -64,7 +66,8 @@ class Sintering(Stage):
                                     None if b is None else b.acc_c)
         if b is not None:
             sint.bond_linearisation(state.x, state.v, state.m, state.rho, state.theta, state.q_sint, state.body,
-                                    step.nbr_start, step.nbr, h2, sph.poly6_coef, p.contact, p.reach, b.kmat, b.kw)
+                                    step.nbr_start, step.nbr, h2, sph.poly6_coef, p.contact, p.reach, p.damping,
+                                    b.kmat, b.kw, b.cmat, b.cw)
 
 
 class BondReaction(Stage):
@@ -80,5 +83,5 @@ class BondReaction(Stage):
     def apply(self, state, step: StepData):
         p, sph, b = self.p, self.sph, self.b
         sint.bond_reaction(state.x, b.v0, state.v, state.m, state.rho, state.theta, state.q_sint, state.body,
-                           step.nbr_start, step.nbr, sph.h * sph.h, sph.poly6_coef, p.contact, p.reach, step.dt,
-                           step.object_force, b.damp)
+                           step.nbr_start, step.nbr, sph.h * sph.h, sph.poly6_coef, p.contact, p.reach, p.damping,
+                           step.dt, step.object_force, b.damp)
