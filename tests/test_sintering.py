@@ -300,7 +300,7 @@ def test_bond_dashpot_never_holds_more_than_the_bonds_pull():
 
 
 def _box_sway(ratio):
-    """heat-drop to 1.0 s (Courant 3) with the bonds' damping ratio: the box's rms horizontal
+    """heat-drop (its Courant 3.5) to 1.0 s with the bonds' damping ratio: the box's rms horizontal
     speed over 0.6-1.0 s [m/s] and its centre's horizontal excursion there [m]."""
     sim = snowsim.Simulation(snowsim.load_scene("heat-drop", {"sintering": {"damping_ratio": ratio}}))
     st = sim.state
@@ -319,9 +319,10 @@ def test_a_box_resting_on_its_bonds_comes_to_rest():
     snow-box pair in contact).  Across the bonds it is a pendulum on that pull (about 50 N/m on
     0.077 kg, a 0.2 s period) that only the bonds' dashpot damps: the body is a free-slip
     boundary for the snow's viscosity.  Undamped (damping_ratio 0, the paper's bonds) it sways
-    by millimetres at centimetres per second for seconds; damped it rests (below 1 mm/s and
-    0.2 mm; measured 0.06 mm/s and 0.02 mm, against 16 mm/s and 2.4 mm)."""
+    by a millimetre at about a centimetre per second for seconds; damped it rests (below 1 mm/s and
+    0.2 mm; measured 0.08 mm/s and 0.02 mm, against 9.8 mm/s and 1.2 mm; at Courant 3 0.06 mm/s
+    and 0.02 mm against 16 mm/s and 2.4 mm)."""
     speed, span = _box_sway(0.5)
     assert speed < 1e-3 and span < 2e-4
     speed0, span0 = _box_sway(0.0)
-    assert speed0 > 1e-2 and span0 > 1e-3
+    assert speed0 > 5e-3 and span0 > 5e-4
