@@ -31,15 +31,11 @@ import numpy as np
 import snowsim
 
 
-def _stage(sim, name):
-    return next(s for s in sim.stages if type(s).__name__ == name)
-
-
 def branch(sim0, frame, fps, steps, tolerance=None):
     sim = copy.deepcopy(sim0)
     st, stats = sim.state, sim.stats
     if tolerance is not None:
-        _stage(sim, "ImplicitViscositySolve").solver.tol = tolerance
+        sim.stage("implicit_viscosity").solver.tol = tolerance
     snow = st.body < 0
     v, a = [], []
     cg0 = stats.cg_iterations

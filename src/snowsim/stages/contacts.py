@@ -117,12 +117,11 @@ class WallContacts(Stage):
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers | None = None):
         self.sph, self.c, self.b = sph, contact, buffers
-        self._buffers = buffers
 
     def apply(self, state, step: StepData):
         sph, c = self.sph, self.c
         wall_contact_acceleration(state.x, state.v, state.m, sph.lo, sph.hi, sph.walled, state.radius, c.k_r, c.zeta,
-                                  c.wall_friction, c.zeta_t, _acc_target(self._buffers, state))
+                                  c.wall_friction, c.zeta_t, _acc_target(self.b, state))
 
     def limits(self, state, step):
         if self.b is not None:
@@ -139,8 +138,7 @@ class PairContacts(Stage):
     fields = (FRICTION, RADIUS)
 
     def __init__(self, sph: SPHParams, contact: ContactParams, buffers: ImplicitContactBuffers | None = None):
-        self.sph, self.c = sph, contact
-        self._buffers = buffers
+        self.sph, self.c, self.b = sph, contact, buffers
 
     def allocate(self, n, real):
         self._force_obj = np.zeros((n, 3), dtype=real)
@@ -150,7 +148,7 @@ class PairContacts(Stage):
         c = self.c
         f = c.approach_factor
         coupling_forces(state.x, state.v, state.m, state.phase, state.friction, step.nbr_start, step.nbr, state.radius,
-                        c.k_r, c.zeta, c.zeta_t, _acc_target(self._buffers, state), self._force_obj, f,
+                        c.k_r, c.zeta, c.zeta_t, _acc_target(self.b, state), self._force_obj, f,
                         self._t_approach if f > 0.0 else None)
         step.object_force = self._force_obj
 
