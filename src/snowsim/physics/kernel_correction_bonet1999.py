@@ -77,13 +77,14 @@ def times_minv(minv, i, a0, a1, a2):
 
 
 @njit(inline="always", cache=True)
-def pair_corrected_gradient(minv, i, j, gx, gy, gz):
+def pair_corrected_gradient(minv, i, j, gx, gy, gz, half):
     """(M_i^-T + M_j^-T) g / 2 for the pair gradient g = V_j grad W_ij: the gradient vector with
     which a neighbour's velocity enters the corrected gradients of i and j (for the implicit
-    operator's diagonal block, ``viscosity_herschel_bulkley.block_preconditioner``)."""
-    return (0.5 * ((minv[i, 0] + minv[j, 0]) * gx + (minv[i, 3] + minv[j, 3]) * gy + (minv[i, 6] + minv[j, 6]) * gz),
-            0.5 * ((minv[i, 1] + minv[j, 1]) * gx + (minv[i, 4] + minv[j, 4]) * gy + (minv[i, 7] + minv[j, 7]) * gz),
-            0.5 * ((minv[i, 2] + minv[j, 2]) * gx + (minv[i, 5] + minv[j, 5]) * gy + (minv[i, 8] + minv[j, 8]) * gz))
+    operator's diagonal block, ``viscosity_herschel_bulkley.block_preconditioner``); half: 1/2 in
+    the precision to compute in."""
+    return (half * ((minv[i, 0] + minv[j, 0]) * gx + (minv[i, 3] + minv[j, 3]) * gy + (minv[i, 6] + minv[j, 6]) * gz),
+            half * ((minv[i, 1] + minv[j, 1]) * gx + (minv[i, 4] + minv[j, 4]) * gy + (minv[i, 7] + minv[j, 7]) * gz),
+            half * ((minv[i, 2] + minv[j, 2]) * gx + (minv[i, 5] + minv[j, 5]) * gy + (minv[i, 8] + minv[j, 8]) * gz))
 
 
 @njit(inline="always", cache=True)

@@ -142,7 +142,7 @@ def shear_rate(g):
     return math.sqrt(0.5 * dd)
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
 def kernel_average_gradient(x, phase, nbr_start, nbr, h2, gradv, out):
     """out[i] = sum_j W_ij G_j / sum_j W_ij over the neighbours j of i's own phase (self included),
     W = (h^2 - r^2)^3 (poly6 up to its constant; a Shepard average) [1/s].
@@ -150,12 +150,18 @@ def kernel_average_gradient(x, phase, nbr_start, nbr, h2, gradv, out):
     The velocity gradient the yield law reads with ``snow.viscosity.shear_rate =
     "kernel_average"``: particle-scale noise in G cancels in the tensor average (it would not
     in the magnitude gamma), so eta = tau_0 / gamma is not lowered by it (docs/physics.md,
-    "Does the yield stress hold?").  A constant G is kept exactly.
+    "Does the yield stress hold?").  A constant G is kept exactly.  Summed in the state's
+    precision, as the operator's pair loops are, with W scaled by h^-6 (no float32 underflow).
     """
+    k2 = np.zeros(2, dtype=gradv.dtype)
+    k2[0] = 1.0 / h2
+    k2[1] = 1.0
+    ih2, one = k2[0], k2[1]
+    zero = one - one
     for i in prange(x.shape[0]):
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-        g0 = g1 = g2 = g3 = g4 = g5 = g6 = g7 = g8 = 0.0
-        wsum = 0.0
+        g0 = g1 = g2 = g3 = g4 = g5 = g6 = g7 = g8 = zero
+        wsum = zero
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             if phase[j] != phase[i]:
@@ -163,8 +169,8 @@ def kernel_average_gradient(x, phase, nbr_start, nbr, h2, gradv, out):
             dx = xi - x[j, 0]
             dy = yi - x[j, 1]
             dz = zi - x[j, 2]
-            d = h2 - (dx * dx + dy * dy + dz * dz)
-            if d <= 0.0:
+            d = one - (dx * dx + dy * dy + dz * dz) * ih2
+            if d <= zero:
                 continue
             w = d * d * d
             wsum += w
@@ -177,8 +183,8 @@ def kernel_average_gradient(x, phase, nbr_start, nbr, h2, gradv, out):
             g6 += w * gradv[j, 6]
             g7 += w * gradv[j, 7]
             g8 += w * gradv[j, 8]
-        if wsum > 0.0:
-            inv = 1.0 / wsum
+        if wsum > zero:
+            inv = one / wsum
             out[i, 0] = g0 * inv
             out[i, 1] = g1 * inv
             out[i, 2] = g2 * inv
@@ -347,10 +353,19 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
     before, keeps the direction of a contact's stiffness (a particle pressed on a wall is stiff
     along the normal only: stomp with the implicit contacts, 10.6 -> 6.6 CG iterations per step).
     """
+    # the pair sums in the state's precision (float32: 1.3x faster than float64 arithmetic, heat-drop
+    # and stomp, 2 threads, 2026-12-22); the 3x3 block and its inverse in float64
+    kk = np.zeros(4, dtype=grad_w.dtype)
+    kk[0] = 0.5
+    kk[1] = 1.0
+    kk[2] = eps2
+    kk[3] = -beta * XI_HALF
+    half, one, e2, f_hg = kk[0], kk[1], kk[2], kk[3]
+    zero = one - one
     for i in prange(m.shape[0]):
-        b0, b1, b2, b3, b4, b5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        b0 = b1 = b2 = b3 = b4 = b5 = zero
         vi = m[i] / rho[i]
-        sx, sy, sz = 0.0, 0.0, 0.0  # s = sum_j V_j grad W_ij (with the control only, see above)
+        sx = sy = sz = zero  # s = sum_j V_j grad W_ij (with the control only, see above)
         if beta > 0.0:
             for k in range(nbr_start[i], nbr_start[i + 1]):
                 sx += grad_w[k, 0]
@@ -360,18 +375,20 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
                 sx, sy, sz = (minv[i, 0] * sx + minv[i, 3] * sy + minv[i, 6] * sz,
                               minv[i, 1] * sx + minv[i, 4] * sy + minv[i, 7] * sz,
                               minv[i, 2] * sx + minv[i, 5] * sy + minv[i, 8] * sz)
-        f_pair = -beta * XI_HALF / (0.5 * vi)  # the pair part, scaled as the first sum (times 0.5 vi^2 below)
+        f_pair = f_hg / (half * vi)  # the pair part, scaled as the first sum (times 0.5 vi^2 below)
+        ei = eta[i]
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
             gx, gy, gz = grad_w[k, 0], grad_w[k, 1], grad_w[k, 2]  # V_j grad W_ij
-            e = eta[i] + eta[j]
+            e = ei + eta[j]
+            ivj = rho[j] / m[j]  # 1 / V_j
             if beta > 0.0:
-                dx = x[i, 0] - x[j, 0]
-                dy = x[i, 1] - x[j, 1]
-                dz = x[i, 2] - x[j, 2]
-                phi = 1.0 + 0.5 * (sx * dx + sy * dy + sz * dz
-                                   + vi * rho[j] / m[j] * (gx * dx + gy * dy + gz * dz))
-                cp = f_pair * e * phi * phi / (dx * dx + dy * dy + dz * dz + eps2)
+                dx = xi - x[j, 0]
+                dy = yi - x[j, 1]
+                dz = zi - x[j, 2]
+                phi = one + half * (sx * dx + sy * dy + sz * dz + vi * ivj * (gx * dx + gy * dy + gz * dz))
+                cp = f_pair * e * phi * phi / (dx * dx + dy * dy + dz * dz + e2)
                 b0 += cp * dx * gx
                 b1 += cp * dx * gy
                 b2 += cp * dx * gz
@@ -379,19 +396,21 @@ def block_preconditioner(m, rho, eta, nbr_start, nbr, grad_w, dt, use_ac, ac, pi
                 b4 += cp * dy * gz
                 b5 += cp * dz * gz
             if minv is not None:
-                gx, gy, gz = kc.pair_corrected_gradient(minv, i, j, gx, gy, gz)
-            c = e * rho[j] / m[j]  # (eta_i + eta_j) / V_j, times V_j^2 |grad W|^2 below
+                gx, gy, gz = kc.pair_corrected_gradient(minv, i, j, gx, gy, gz, half)
+            c = e * ivj  # (eta_i + eta_j) / V_j, times V_j^2 |grad W|^2 below
             b0, b1, b2, b3, b4, b5 = add_isotropic_outer(b0, b1, b2, b3, b4, b5, c, gx, gy, gz)
+        d0, d1, d2, d3, d4, d5 = float(b0), float(b1), float(b2), float(b3), float(b4), float(b5)
         if beta > 0.0:  # the s term, scaled as the sums (times 0.5 vi^2 below)
-            b0, b1, b2, b3, b4, b5 = add_isotropic_outer(b0, b1, b2, b3, b4, b5, 2.0 * eta[i] / vi, sx, sy, sz)
-        f = 0.5 * vi * vi
-        a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, m[i] / dt, use_ac)
-        a0 += f * b0
-        a1 += f * b1
-        a2 += f * b2
-        a3 += f * b3
-        a4 += f * b4
-        a5 += f * b5
+            d0, d1, d2, d3, d4, d5 = add_isotropic_outer(d0, d1, d2, d3, d4, d5, 2.0 * float(ei) / float(vi),
+                                                         float(sx), float(sy), float(sz))
+        f = 0.5 * float(vi) * float(vi)
+        a0, a1, a2, a3, a4, a5 = scaled_or_identity(ac, i, float(m[i]) / dt, use_ac)
+        a0 += f * d0
+        a1 += f * d1
+        a2 += f * d2
+        a3 += f * d3
+        a4 += f * d4
+        a5 += f * d5
         store6(pinv, i, sym3_inverse(a0, a1, a2, a3, a4, a5))
 
 
