@@ -57,3 +57,18 @@ def test_steps_to_a_frame_time_are_equal_and_within_the_limit(make_scene):
     assert max(dts) - min(dts) < 1e-15
     assert sim.state.time == pytest.approx(frame, abs=1e-15)
     assert sim.stats.limiter_counts == {"dt_max": 83, "frame": 1}
+
+
+def test_a_step_limit_not_after_now_is_refused_and_leaves_the_state(make_scene):
+    """step(t_limit) with t_limit at or before the current time would take a step of dt <= 0 (a
+    negative step ran a resting box out of the domain at 1e21 m/s): it is refused before any stage
+    runs, the state untouched."""
+    sim = snowsim.Simulation(make_scene())
+    sim.step()
+    t, x = sim.state.time, sim.state.x.copy()
+    for bad in (t, t - 1e-3, float("nan")):
+        with pytest.raises(ValueError, match="after the current time"):
+            sim.step(bad)
+    assert sim.state.time == t
+    assert np.array_equal(sim.state.x, x)
+    assert sim.step(t + 1e-4) == pytest.approx(1e-4)

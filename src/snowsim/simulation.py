@@ -57,8 +57,12 @@ class Simulation:
         self.metrics = None  # the AdhesionMetrics of the last run()
 
     def step(self, t_limit: float = math.inf) -> float:
-        """Advance one adaptive time step (not past ``t_limit``); returns dt [s]."""
+        """Advance one adaptive time step (not past ``t_limit``, which must lie after the current
+        time: ValueError otherwise, before anything is touched); returns dt [s]."""
         state, data = self.state, self._data
+        if not t_limit > state.time:  # a limit at or before now would make dt <= 0 (or NaN)
+            raise ValueError(f"step(t_limit={t_limit!r}): the limit must be after the current time "
+                             f"t = {state.time!r} s")
         data.begin(t_limit)
         for stage in self.stages:
             stage.apply(state, data)
