@@ -38,7 +38,7 @@ FLOOR = dict(lo=np.full(3, -1.0), hi=np.full(3, 1.0), walled=np.array([0, 0, 0, 
 NO_NBR = (np.zeros(2, np.int64), np.zeros(0, np.int64))
 
 
-def floor_steps(x, v, dt, steps, implicit, mu=0.0, zeta=0.5, zeta_t=1.0):
+def floor_steps(x, v, dt, steps, implicit, mu=0.0, zeta=0.5, zeta_t=1.0, predictive=False):
     """Integrate one snow particle on the floor z = -1 under gravity; returns (x, v) histories."""
     m, phase, fr = np.array([M]), np.array([SNOW], np.int8), np.zeros(1)
     g = np.array([[0.0, 0.0, -G]])
@@ -51,7 +51,8 @@ def floor_steps(x, v, dt, steps, implicit, mu=0.0, zeta=0.5, zeta_t=1.0):
             out, amat, minv = np.zeros((1, 3)), np.zeros((1, 6)), np.zeros((1, 6))
             implicit_contact_velocity(x, v, v + dt * g, m, phase, fr, *NO_NBR, np.full(1, R), K_R, zeta, zeta_t,
                                       FLOOR["lo"],
-                                      FLOOR["hi"], FLOOR["walled"], mu, acc_c, dt, out, amat, minv)
+                                      FLOOR["hi"], FLOOR["walled"], mu, acc_c, dt, out, amat, minv,
+                                      predictive=predictive)
             v = out
         else:
             v = v + dt * (g + acc_c)
@@ -61,13 +62,15 @@ def floor_steps(x, v, dt, steps, implicit, mu=0.0, zeta=0.5, zeta_t=1.0):
     return np.array(xs), np.array(vs)
 
 
+@pytest.mark.parametrize("predictive", [False, True])
 @pytest.mark.parametrize("factor", [5.0, 25.0])
-def test_contact_rests_at_the_static_overlap_far_beyond_the_explicit_limit(factor):
+def test_contact_rests_at_the_static_overlap_far_beyond_the_explicit_limit(factor, predictive):
     """Resting on the floor: k_r xi = m g, so z = r - m g / k_r, reached for dt = 5 and 25 sqrt(m / k_r)
-    (explicit symplectic Euler is unstable above 1.24 sqrt(m / k_r) at damping ratio 0.5)."""
+    (explicit symplectic Euler is unstable above 1.24 sqrt(m / k_r) at damping ratio 0.5), with the
+    predictive wall contacts as without them."""
     dt = factor * math.sqrt(M / K_R)
     x0, v0 = np.array([[0.0, 0.0, -1.0 + 0.006]]), np.array([[0.0, 0.0, -1.0]])
-    xs, vs = floor_steps(x0, v0, dt, int(1.0 / dt) + 10, implicit=True)
+    xs, vs = floor_steps(x0, v0, dt, int(1.0 / dt) + 10, implicit=True, predictive=predictive)
     assert xs[-1, 2] == pytest.approx(-1.0 + R - M * G / K_R, abs=1e-9)
     assert abs(vs[-1, 2]) < 1e-9
     # the same step explicitly blows up: the test would see it
@@ -88,6 +91,81 @@ def test_contact_friction_stops_a_slide_without_reversing_it():
     decel = -np.diff(vs[:, 0])[sliding[1:]] / dt
     assert np.median(decel) == pytest.approx(mu * G, rel=0.05)
     assert xs[-1, 0] == pytest.approx(v0**2 / (2 * mu * G), rel=0.1)
+
+
+def floor_contact(gap, vz, vx=0.0, dt=1e-3, predictive=True, mu=0.6):
+    """One implicit contact step of a particle `gap` above touching the floor z = -1 (negative: an
+    overlap) moving at (vx, 0, vz), gravity its only other force; returns its matrix A (xx, .., zz)."""
+    x, v = np.array([[0.0, 0.0, -1.0 + R + gap]]), np.array([[vx, 0.0, vz]])
+    m, phase, fr = np.array([M]), np.array([SNOW], np.int8), np.zeros(1)
+    out, amat, minv = np.zeros((1, 3)), np.zeros((1, 6)), np.zeros((1, 6))
+    acc_c = np.zeros((1, 3))
+    wall_contact_acceleration(x, v, m, FLOOR["lo"], FLOOR["hi"], FLOOR["walled"], np.full(1, R), K_R, 0.5, mu, 1.0,
+                              acc_c)
+    implicit_contact_velocity(x, v, v + dt * np.array([[0.0, 0.0, -G]]), m, phase, fr, *NO_NBR, np.full(1, R), K_R,
+                              0.5, 1.0, FLOOR["lo"], FLOOR["hi"], FLOOR["walled"], mu, acc_c, dt, out, amat, minv,
+                              predictive=predictive)
+    return amat[0]
+
+
+def test_predictive_wall_contacts_take_the_margin_and_the_walls_reached_in_the_step():
+    """``predictive``: a wall within PREDICTIVE_MARGIN (1 %) of the radius of touching, or one the particle
+    reaches within the step at its velocity after the explicit forces, is a contact of the step (its
+    normal entry A_zz = 1 + dt (k_d + dt k_r) / m); the margin's contact that the particle does not reach
+    carries no friction (A_xx = 1), the reached one its Coulomb secant of the predicted force."""
+    from snowsim.physics.contact_implicit_bell2005 import PREDICTIVE_MARGIN
+
+    dt = 1e-3
+    a_zz = 1.0 + dt * (2 * 0.5 * math.sqrt(K_R * M) + dt * K_R) / M
+    in_margin, beyond = 0.5 * PREDICTIVE_MARGIN * R, 2.0 * PREDICTIVE_MARGIN * R  # gaps [m]
+    assert dt * dt * G < beyond  # at rest, gravity alone does not close the larger gap in one step
+    # at rest: in the margin a contact, beyond it none; without predictive neither
+    assert floor_contact(in_margin, 0.0)[5] == pytest.approx(a_zz, rel=1e-9)
+    assert floor_contact(in_margin, 0.0, vx=0.1)[0] == pytest.approx(1.0, abs=1e-12)
+    assert tuple(floor_contact(beyond, 0.0)) == (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+    assert tuple(floor_contact(in_margin, 0.0, predictive=False)) == (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+    # approaching at 0.2 m/s it reaches the wall within the step (0.2 mm > the 0.1 mm gap)
+    vz = -0.2
+    assert floor_contact(beyond, vz)[5] == pytest.approx(a_zz, rel=1e-9)
+    assert tuple(floor_contact(beyond, vz, predictive=False)) == (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+    # sliding at 0.1 m/s: friction's secant mu f_n / |v_t| with f_n = k_r (overlap at the end of the step)
+    vx = 0.1
+    ov_end = -beyond - dt * (vz - dt * G)
+    assert floor_contact(beyond, vz, vx=vx)[0] == pytest.approx(1.0 + dt * 0.6 * K_R * ov_end / vx / M, rel=1e-6)
+
+
+def _successive_change_correlation(fps, predictive, at=1.0, steps=21):
+    """heat-drop (5 ms steps) advanced frame by frame at `fps` to `at` [s], then `steps` steps: the median
+    correlation of the snow's successive velocity changes (-1: a period-2 mode) and CG iterations a step."""
+    sim = snowsim.Simulation(snowsim.load_scene("heat-drop", {"simulation": {"fps": fps},
+                                                              "domain": {"wall": {"predictive": predictive}}}))
+    frame = 0
+    while sim.state.time < at - 1e-9:
+        frame += 1
+        sim.advance(min(frame / fps, at) - sim.state.time)
+    snow = sim.state.body < 0
+    vs, cg0 = [], sim.stats.cg_iterations
+    for _ in range(steps):
+        if sim.state.time >= (frame + 1) / fps - 1e-9:
+            frame += 1
+        sim.step((frame + 1) / fps)
+        vs.append(sim.state.v[snow].astype(np.float64).ravel())
+    d = np.diff(np.array(vs), axis=0)
+    corr = [d[k] @ d[k + 1] / (np.linalg.norm(d[k]) * np.linalg.norm(d[k + 1])) for k in range(len(d) - 1)]
+    return float(np.median(corr)), (sim.stats.cg_iterations - cg0) / steps
+
+
+def test_resting_snow_against_the_walls_has_no_period_two_mode():
+    """heat-drop at its 5 ms steps with the box at rest (1.0 s on): with the predictive wall contacts the
+    snow's velocity changes from one step to the next do not alternate (measured +0.64 at 24 fps, +0.81
+    at 48, with 2-3 CG iterations a step).  Without them particles at a wall's contact distance switch
+    contact every other step (-0.68 at 24 fps, -0.98 at 48, 3.9 / 5.9 CG iterations a step;
+    docs/performance.md#corner-zigzag): the control run, so the test fails if the contacts stop working."""
+    on = [_successive_change_correlation(fps, True) for fps in (24.0, 48.0)]
+    off = [_successive_change_correlation(fps, False) for fps in (24.0, 48.0)]
+    assert all(c > 0.0 for c, _ in on), on
+    assert all(cg < 4.0 for _, cg in on), on
+    assert min(c for c, _ in off) < -0.5, off
 
 
 def pair_setup(seed=0):

@@ -42,7 +42,10 @@ from .walls_bell2005 import wall_face
 
 @njit(inline="always", cache=True)
 def _friction_coefficient(kt, vt, mu, fn):
-    """c_t = min(k_t, mu f_n / |v_t|): viscous when sticking, the Coulomb secant when sliding [N s/m]."""
+    """c_t = min(k_t, mu f_n / |v_t|): viscous when sticking, the Coulomb secant when sliding [N s/m];
+    0 without friction (mu f_n = 0), also at rest."""
+    if mu * fn <= 0.0:
+        return 0.0
     if vt > 0.0 and kt * vt > mu * fn:
         return mu * fn / vt
     return kt
@@ -58,6 +61,12 @@ def _contact_terms(nx, ny, nz, vn, fn, vt, mu, kd, kt, k_r, dt, mi):
 
 IDENTITY6 = (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
 
+PREDICTIVE_MARGIN = 0.01
+"""With ``predictive``, a wall within this share of the contact radius of touching is a contact too
+(heat-drop: particles resting against a side wall sit within 1e-5 m of it, at 0.002 of the radius,
+and switched contact every other step at Courant 4.5-5 without the margin; 0.01 and 0.05 both
+stopped it, docs/physics.md#predictive-wall-contacts)."""
+
 
 @njit(inline="always", cache=True)
 def _add9(s, e):
@@ -69,7 +78,7 @@ def _add9(s, e):
 @njit(parallel=True, cache=True)
 def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr, radius, k_r, zeta, zeta_t, lo, hi,
                               walled, wall_friction, acc_c, dt, v_out, amat, minv, kmat=None, kw=None, cmat=None,
-                              cw=None):
+                              cw=None, predictive=False):
     """v_out[i] = v_i + dv_i for snow particles (see the module docstring), v_out[i] = v_other_i for objects [m/s].
 
     v: velocities at the start of the step (the contacts are linearised about them); v_other: the
@@ -84,6 +93,16 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
     of ``sintering_takahashi.bond_linearisation``: A_i += dt^2 kmat_i / m_i, b_i -= dt^2 kw_i / m_i
     (their start-of-step force is in acc_c); cmat, cw (with kmat): their dashpots, A_i += dt cmat_i / m_i,
     b_i -= dt cw_i / m_i.
+    predictive: a wall is a contact of the step also when the particle does not touch it yet
+    (ov <= 0) but, at its velocity after the explicit forces, ends the step touching it or within
+    ``PREDICTIVE_MARGIN`` of its radius of touching: ``ov_end = ov - dt v_other . n >
+    -PREDICTIVE_MARGIN r``.  Its spring and damping then act on the motion of the step from the
+    start position (its end penetration at most the gap deeper than the law's), its Coulomb limit
+    is the predicted force k_r ov_end (no friction if that is not positive).  Without it, a particle
+    resting at the contact distance is in contact one step (stiff along n: the implicit pressure
+    barely moves it) and out of it the next (the pressure pushes it 16x harder), a period-2
+    chatter: heat-drop at Courant 4 took 9.3 CG iterations a step instead of 4.4
+    (docs/physics.md#predictive-wall-contacts).
     """
     for i in prange(x.shape[0]):
         if phase[i] == OBJECT:
@@ -107,18 +126,26 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
             a = face // 2
             sign, d = wall_face(face, x[i, a], lo[a], hi[a])
             ov = radius[i] - d
-            if ov <= 0.0:
+            # predictive: a wall within PREDICTIVE_MARGIN of touching, or one that the particle reaches
+            # within the step at its velocity after the explicit forces (v_other), is a contact too
+            ov_end = ov - dt * v_other[i, a] * sign
+            if ov <= 0.0 and not (predictive and (ov > -PREDICTIVE_MARGIN * radius[i] or ov_end > 0.0)):
                 continue
             nx = sign if a == 0 else 0.0
             ny = sign if a == 1 else 0.0
             nz = sign if a == 2 else 0.0
             vn = vx * nx + vy * ny + vz * nz
             fn = k_r * ov - kdw * vn
+            mu = wall_friction
+            if ov <= 0.0:  # a predicted contact: its Coulomb limit from the force it would reach (or none)
+                fn = k_r * ov_end
+                if fn <= 0.0:
+                    fn, mu = 1.0, 0.0  # in the margin, not reached: spring and damping, no friction
             if fn <= 0.0:
                 continue
             tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
             vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-            e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, wall_friction, kdw, ktw, k_r, dt, mi))
+            e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, mu, kdw, ktw, k_r, dt, mi))
         # object particles (moving with their body)
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]

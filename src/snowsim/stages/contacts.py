@@ -41,7 +41,9 @@ class ContactParams:
     k_r: spring stiffness domain.wall.stiffness * s [N/m]; zeta, zeta_t: normal and tangential
     damping ratios; wall_friction: Coulomb coefficient of the walls (a pair takes the larger of its
     particles' ``friction``); contact_factor: explicit step bound as a fraction of sqrt(m / k_r);
-    approach_factor: the approach limit's fraction of a pair's contact distance (0: no limit).
+    approach_factor: the approach limit's fraction of a pair's contact distance (0: no limit);
+    predictive: the implicit contacts also take the walls a particle reaches within the step
+    (``contact_implicit_bell2005.implicit_contact_velocity``).
     """
 
     radius: float
@@ -51,6 +53,7 @@ class ContactParams:
     wall_friction: float
     contact_factor: float
     approach_factor: float
+    predictive: bool = True
 
     @classmethod
     def from_config(cls, c: dict, sph: SPHParams) -> ContactParams:
@@ -58,7 +61,7 @@ class ContactParams:
         return cls(radius=sph.radius, k_r=wall["stiffness"] * sph.spacing, zeta=wall["damping_ratio"],
                    zeta_t=wall["tangential_damping_ratio"], wall_friction=wall["friction"],
                    contact_factor=c["simulation"]["contact_factor"],
-                   approach_factor=c["simulation"]["approach_factor"])
+                   approach_factor=c["simulation"]["approach_factor"], predictive=bool(wall["predictive"]))
 
 
 class ImplicitContactBuffers:
@@ -182,7 +185,7 @@ class ImplicitContactSolve(Stage):
         implicit_contact_velocity(state.x, b.v0, step.v_star, state.m, state.phase, state.friction, step.nbr_start,
                                   step.nbr, state.radius, c.k_r, c.zeta, c.zeta_t, sph.lo, sph.hi, sph.walled,
                                   c.wall_friction, b.acc_c, step.dt, v_out, self._lin.amat, self._lin.minv, b.kmat,
-                                  b.kw, b.cmat, b.cw)
+                                  b.kw, b.cmat, b.cw, c.predictive)
         self._v_out = step.v_star  # the two velocity buffers swap roles
         step.v_star = v_out
         step.contacts = self._lin
