@@ -54,6 +54,8 @@ def _stl(tmp_path):
 
 # (id, scene overrides or a callable making them, field named, words in the message)
 REFUSED = [
+    ("step-growth-below-1", {"simulation": {"max_step_growth": 0.5}}, "simulation.max_step_growth",
+     ["at least 1", "0.5"]),
     ("sphere-radius-100", {"bodies": [{"shape": "sphere", "radius": 100.0, "position": [0.1, 0.1, 0.16]}]},
      "bodies[0]", ["8e+12 lattice points"]),
     ("box-10-km", {"bodies": [dict(BOX, size=[1e4, 1e4, 1e4])]}, "bodies[0]", ["lattice points"]),

@@ -72,3 +72,22 @@ def test_a_step_limit_not_after_now_is_refused_and_leaves_the_state(make_scene):
     assert sim.state.time == t
     assert np.array_equal(sim.state.x, x)
     assert sim.step(t + 1e-4) == pytest.approx(1e-4)
+
+
+def test_a_step_grows_by_at_most_max_step_growth(make_scene):
+    """simulation.max_step_growth = 1.5: after a 10 us step (to a near t_limit) each step is at most 1.5x the
+    one before, dt_k = 1e-5 * 1.5^k, until dt_max (0.2 ms) binds; without it the next step is dt_max."""
+    over = {"simulation": {"dt_max": 2e-4, "precision": "float64"}, "domain": {"walls": []},
+            "regions": [{"shape": "box", "min": [0.1, 0.1, 0.15], "max": [0.11, 0.11, 0.16]}]}
+    for growth in (1.5, 0.0):
+        sim = snowsim.Simulation(make_scene(dict(over, simulation=dict(over["simulation"], max_step_growth=growth))))
+        sim.step()
+        t = sim.state.time
+        assert sim.step(t + 1e-5) == pytest.approx(1e-5, rel=1e-12)
+        dts = [sim.step() for _ in range(9)]
+        if growth == 0.0:
+            assert dts[0] == pytest.approx(2e-4)
+            continue
+        expected = [min(1e-5 * 1.5 ** (k + 1), 2e-4) for k in range(9)]
+        assert dts == pytest.approx(expected, rel=1e-9)
+        assert sim.stats.limiter_counts["growth"] == 7  # 1.5e-5 ... 1.71e-4; the 8th would pass dt_max

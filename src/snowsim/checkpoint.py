@@ -2,7 +2,7 @@
 
 A checkpoint (``DIR/checkpoint.npz``, docs/output-format.md) holds the state
 right after frame k was written: every per-particle field in its current
-(cell) order, time, step count, ``eta_of_v`` and ``viscosity_reference``; the rigid bodies (centre,
+(cell) order, time, step count, ``eta_of_v``, ``viscosity_reference`` and ``last_dt``; the rigid bodies (centre,
 orientation, momentum, the velocities each script phase was entered with); the
 run's step counters and limiter counts; the adhesion metrics' rows and initial
 surface; and what it belongs to: the resolved scene without its duration (so a
@@ -80,7 +80,7 @@ def snapshot(sim, frame: int, metrics) -> Snapshot:
         "particles": int(st.n), "threads": int(numba.get_num_threads()), "frame": int(frame),
         "time": float(st.time), "steps": int(st.steps), "eta_of_v": bool(st.eta_of_v),
         "viscosity_reference": [float(st.viscosity_reference[0]), int(st.viscosity_reference[1]),
-                                float(st.viscosity_reference[2])],
+                                float(st.viscosity_reference[2])], "last_dt": float(st.last_dt),
         "fields": list(st.specs), "bodies_entered": [None if e is None else int(e) for e in b._entered],
         "bodies_entry": entries, "stats": stats, "last_limiter": sim.last_limiter,
     }
@@ -147,6 +147,7 @@ def restore(sim, meta: dict, arrays: dict, metrics) -> int:
     st.time, st.steps, st.eta_of_v = float(meta["time"]), int(meta["steps"]), bool(meta["eta_of_v"])
     rz, age, dt = meta.get("viscosity_reference", (0.0, 0, 0.0))  # older checkpoints: measured afresh
     st.viscosity_reference = [float(rz), int(age), float(dt)]
+    st.last_dt = float(meta.get("last_dt", 0.0))  # older checkpoints: the next step is not bounded by it
     stats = StepStats(**meta["stats"])
     for f in dataclasses.fields(StepStats):
         setattr(sim.stats, f.name, getattr(stats, f.name))

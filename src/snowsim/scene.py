@@ -438,6 +438,9 @@ def _cross_checks(cfg: dict, file: str):
     if sim["dt_min"] > sim["dt_max"]:
         raise SceneError(file, "simulation.dt_min",
                          f"must be <= simulation.dt_max ({sim['dt_max']!r}), got {sim['dt_min']!r}")
+    if 0.0 < sim["max_step_growth"] < 1.0:
+        raise SceneError(file, "simulation.max_step_growth",
+                         f"must be 0 (no limit) or at least 1, got {sim['max_step_growth']!r}")
     frames = sim["duration"] * sim["fps"]
     if frames > MAX_FRAMES:
         raise SceneError(file, "simulation.fps", f"{sim['fps']!r} frames/s over simulation.duration = "

@@ -119,6 +119,8 @@ SIMULATION = Section(
         # speed. The contacts and the solves after them see the start-of-step contact set: at 3 ms the hot
         # box's impact sank it 1 mm deeper, and the stomp's knock threw off snow that at 0.75 ms stays
         # on the sole (docs/physics.md#contact-approach). 0 turns the limit off.
+        # largest ratio of a step to the one before (0: none)
+        "max_step_growth": Field("float", 0.0, "Largest ratio of a step to the step before it (0: no limit; else at least 1). After the approach limit lets go, a step back at full length skipped part of heat-drop's impact (heat-drop sets 1.5; docs/performance.md#step-growth).", "", lo=0.0, hi=100.0),
         "approach_factor": Field("float", 0.02, "Approach limit: dt <= (max(gap, 0) + approach_factor * d) / closing speed over the snow-object pairs (d the contact distance); 0 turns it off.", "", lo=0.0, hi=10.0),
         # time integration of the pressure (same equation of state): "explicit" (symplectic Euler, dt bound
         # by the sound speed) or "implicit" (backward Euler, pressure_implicit_euler; dt bound by |v| only)

@@ -97,6 +97,8 @@ class State:
     ``viscosity_reference``: what the implicit viscosity solve carries from step to step besides the
     fields, ``[rz, age, dt]``: the preconditioned residual at v* it last measured its tolerance against,
     how many steps ago, and at which dt [s] (``ImplicitViscosity.solve``); checkpointed with the fields.
+    ``last_dt``: the last step's dt [s] (0: none yet), which ``simulation.max_step_growth`` bounds the
+    next step by (``stages.integrator.TimeStep``); checkpointed.
     """
 
     def __init__(self, specs: dict[str, FieldSpec], arrays: dict[str, np.ndarray], bodies: RigidBodies):
@@ -108,6 +110,7 @@ class State:
         self.steps = 0
         self.eta_of_v = False
         self.viscosity_reference = [0.0, 0, 0.0]
+        self.last_dt = 0.0
 
     @classmethod
     def allocate(cls, specs: dict[str, FieldSpec], n: int, real, initial: dict, bodies: RigidBodies) -> State:

@@ -32,7 +32,8 @@ class TimeStepParams:
 
     dt_max, dt_min [s]: bounds of the step; cfl: Courant factor (explicit: of h / (c + |v|);
     implicit pressure: spacings moved per step); force_factor: of sqrt(h / |a|max);
-    duration [s] and fps [1/s] of a run.
+    duration [s] and fps [1/s] of a run; max_growth: largest ratio of a step to the one before
+    (0: none).
     """
 
     dt_max: float
@@ -41,12 +42,13 @@ class TimeStepParams:
     force_factor: float
     duration: float
     fps: float
+    max_growth: float = 0.0
 
     @classmethod
     def from_config(cls, c: dict) -> TimeStepParams:
         sim = c["simulation"]
         return cls(dt_max=sim["dt_max"], dt_min=sim["dt_min"], cfl=sim["cfl"], force_factor=sim["force_factor"],
-                   duration=sim["duration"], fps=sim["fps"])
+                   duration=sim["duration"], fps=sim["fps"], max_growth=sim["max_step_growth"])
 
 
 class Kinematics(Stage):
@@ -81,6 +83,8 @@ class TimeStep(Stage):
                                   f"(step {state.steps}): the run blew up")
         limits = {"dt_max": tp.dt_max,
                   "force": tp.force_factor * math.sqrt(self.sph.h / amax) if amax > 0 else math.inf}
+        if tp.max_growth > 0.0 and state.last_dt > 0.0:
+            limits["growth"] = tp.max_growth * state.last_dt
         for stage in self.stages:
             limits.update(stage.limits(state, step))
         limiter = min(limits, key=limits.get)
@@ -100,6 +104,7 @@ class TimeStep(Stage):
             # pressure sweeps each time (docs/performance.md, "Frame times and the time step")
             dt = remaining / math.ceil(remaining / (dt * 1.000001))
         step.dt, step.limiter = dt, limiter
+        state.last_dt = dt
 
 
 class Kick(Stage):
