@@ -169,3 +169,26 @@ def test_a_deep_copy_of_a_simulation_continues_as_the_original():
     for name in a.state.specs:
         np.testing.assert_array_equal(getattr(b.state, name), getattr(a.state, name), err_msg=name)
     np.testing.assert_array_equal(b.state.bodies.X, a.state.bodies.X)
+
+
+def test_a_checkpoint_carries_the_last_step_for_the_growth_limit(tmp_path):
+    """heat-drop limits each step to 1.5x the one before (simulation.max_step_growth): restored from a
+    checkpoint written in the impact, where the approach limit's short steps are growing back, a run
+    takes the same steps as the original (State.last_dt is checkpointed; without it the first step
+    after the restore would jump to full length)."""
+    from snowsim import checkpoint
+    from snowsim.metrics import AdhesionMetrics
+
+    a = snowsim.Simulation(snowsim.load_scene("heat-drop"))
+    while not (a.state.time > 0.09 and a.last_limiter == "growth"):
+        a.step(0.2)
+    metrics = AdhesionMetrics(a.model.metrics, list(a.state.bodies.names))
+    path = tmp_path / "checkpoint.npz"
+    checkpoint.write(path, checkpoint.snapshot(a, 3, metrics))
+    b = snowsim.Simulation(snowsim.load_scene("heat-drop"))
+    meta, arrays = checkpoint.read(path)
+    checkpoint.restore(b, meta, arrays, AdhesionMetrics(b.model.metrics, list(b.state.bodies.names)))
+    assert b.state.last_dt == a.state.last_dt > 0.0
+    for _ in range(6):
+        assert b.step(0.2) == a.step(0.2)
+    np.testing.assert_array_equal(b.state.x, a.state.x)
