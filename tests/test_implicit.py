@@ -157,10 +157,11 @@ def _successive_change_correlation(fps, predictive, at=1.0, steps=21):
 
 def test_resting_snow_against_the_walls_has_no_period_two_mode():
     """heat-drop at its 5 ms steps with the box at rest (1.0 s on): with the predictive wall contacts the
-    snow's velocity changes from one step to the next do not alternate (measured +0.64 at 24 fps, +0.81
-    at 48, with 2-3 CG iterations a step).  Without them particles at a wall's contact distance switch
-    contact every other step (-0.68 at 24 fps, -0.98 at 48, 3.9 / 5.9 CG iterations a step;
-    docs/performance.md#corner-zigzag): the control run, so the test fails if the contacts stop working."""
+    snow's velocity changes from one step to the next do not alternate (``zigzag_check.py``, 30 steps:
+    +0.62 at 24 fps, +0.84 at 48, with 3.2 / 2.5 CG iterations a step).  Without them particles at a
+    wall's contact distance switch contact every other step (-0.99 at 24 fps, -0.96 at 48, 5.9 / 5.7 CG
+    iterations a step; docs/performance.md#corner-zigzag): the control run, so the test fails if the
+    contacts stop working."""
     on = [_successive_change_correlation(fps, True) for fps in (24.0, 48.0)]
     off = [_successive_change_correlation(fps, False) for fps in (24.0, 48.0)]
     assert all(c > 0.0 for c, _ in on), on
