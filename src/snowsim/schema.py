@@ -160,7 +160,7 @@ WALL = Section(
         # viscous tangential coefficient as a fraction of critical, k_t = 2 zeta_t sqrt(k_r m)
         "tangential_damping_ratio": _nonneg("Tangential viscous coefficient as a fraction of critical: k_t = 2 * zeta_t * sqrt(k_r * m).", 1.0, "", hi=100.0),
         # implicit contacts: also take a wall the particle reaches within the step (no contact chatter)
-        "predictive": Field("bool", True, "Implicit contacts (simulation.contact_solver = 'implicit'): a wall that a particle reaches within the step, at its velocity after the explicit forces, is one of its contacts in that step, so a particle resting at the contact distance does not switch in and out of contact every other step (docs/physics.md#predictive-wall-contacts); false: only the walls it already touches."),
+        "predictive": Field("bool", True, "Implicit contacts (simulation.contact_solver = 'implicit'): a wall that a particle is within 1 % of its radius of touching, or reaches within the step at its velocity after the explicit forces, is one of its contacts in that step, so a particle resting at the contact distance does not switch in and out of contact every other step (docs/physics.md#predictive-wall-contacts); false: only the walls it already touches."),
     },
 )
 

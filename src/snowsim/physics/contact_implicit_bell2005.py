@@ -94,11 +94,11 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
     (their start-of-step force is in acc_c); cmat, cw (with kmat): their dashpots, A_i += dt cmat_i / m_i,
     b_i -= dt cw_i / m_i.
     predictive: a wall is a contact of the step also when the particle does not touch it yet
-    (ov <= 0) but, at its velocity after the explicit forces, ends the step touching it or within
-    ``PREDICTIVE_MARGIN`` of its radius of touching: ``ov_end = ov - dt v_other . n >
-    -PREDICTIVE_MARGIN r``.  Its spring and damping then act on the motion of the step from the
-    start position (its end penetration at most the gap deeper than the law's), its Coulomb limit
-    is the predicted force k_r ov_end (no friction if that is not positive).  Without it, a particle
+    (ov <= 0) but is within ``PREDICTIVE_MARGIN`` of its radius of touching (ov > -PREDICTIVE_MARGIN r),
+    or reaches it within the step at its velocity after the explicit forces (ov_end = ov - dt
+    v_other . n > 0).  Its spring and damping then act on the motion of the step from the start
+    position (its end penetration at most the gap deeper than the law's), its Coulomb limit is the
+    predicted force k_r ov_end (no friction if that is not positive).  Without it, a particle
     resting at the contact distance is in contact one step (stiff along n: the implicit pressure
     barely moves it) and out of it the next (the pressure pushes it 16x harder), a period-2
     chatter: heat-drop at Courant 4 took 9.3 CG iterations a step instead of 4.4
