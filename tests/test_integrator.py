@@ -91,3 +91,21 @@ def test_a_step_grows_by_at_most_max_step_growth(make_scene):
         expected = [min(1e-5 * 1.5 ** (k + 1), 2e-4) for k in range(9)]
         assert dts == pytest.approx(expected, rel=1e-9)
         assert sim.stats.limiter_counts["growth"] == 7  # 1.5e-5 ... 1.71e-4; the 8th would pass dt_max
+
+
+def test_evaluate_leaves_the_growth_limit_of_the_next_step_alone(make_scene):
+    """Simulation.evaluate runs the stages to the time step without advancing: the step after it is the one
+    a plain step takes, also while max_step_growth binds (the limit reads the last step taken)."""
+    over = {"simulation": {"dt_max": 2e-4, "precision": "float64", "max_step_growth": 1.5}, "domain": {"walls": []},
+            "regions": [{"shape": "box", "min": [0.1, 0.1, 0.15], "max": [0.11, 0.11, 0.16]}]}
+    a, b = snowsim.Simulation(make_scene(over)), snowsim.Simulation(make_scene(over))
+    for sim in (a, b):
+        sim.step()
+        sim.step(sim.state.time + 1e-5)
+    plain = [a.step() for _ in range(3)]  # 1.5e-5, 2.25e-5, 3.375e-5: the growth limit binds
+    evaluated = []
+    for _ in range(3):
+        b.evaluate()
+        evaluated.append(b.step())
+    assert evaluated == plain
+    assert plain == pytest.approx([1.5e-5, 2.25e-5, 3.375e-5], rel=1e-9)

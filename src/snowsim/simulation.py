@@ -68,6 +68,7 @@ class Simulation:
             stage.apply(state, data)
         state.time += data.dt
         state.steps += 1
+        state.last_dt = data.dt  # what simulation.max_step_growth bounds the next step by
         self.stats.add_dt(data.dt, data.limiter)
         self.last_limiter = data.limiter
         return data.dt

@@ -98,7 +98,7 @@ class State:
     fields, ``[rz, age, dt]``: the preconditioned residual at v* it last measured its tolerance against,
     how many steps ago, and at which dt [s] (``ImplicitViscosity.solve``); checkpointed with the fields.
     ``last_dt``: the last step's dt [s] (0: none yet), which ``simulation.max_step_growth`` bounds the
-    next step by (``stages.integrator.TimeStep``); checkpointed.
+    next step by (``stages.integrator.TimeStep``; set by ``Simulation.step``, not by ``evaluate``); checkpointed.
     """
 
     def __init__(self, specs: dict[str, FieldSpec], arrays: dict[str, np.ndarray], bodies: RigidBodies):

@@ -104,7 +104,6 @@ class TimeStep(Stage):
             # pressure sweeps each time (docs/performance.md, "Frame times and the time step")
             dt = remaining / math.ceil(remaining / (dt * 1.000001))
         step.dt, step.limiter = dt, limiter
-        state.last_dt = dt
 
 
 class Kick(Stage):
