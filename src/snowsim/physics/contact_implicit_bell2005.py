@@ -135,17 +135,15 @@ def implicit_contact_velocity(x, v, v_other, m, phase, friction, nbr_start, nbr,
             ny = sign if a == 1 else 0.0
             nz = sign if a == 2 else 0.0
             vn = vx * nx + vy * ny + vz * nz
-            fn = k_r * ov - kdw * vn
-            mu = wall_friction
-            if ov <= 0.0:  # a predicted contact: its Coulomb limit from the force it would reach (or none)
-                fn = k_r * ov_end
+            if ov > 0.0:
+                fn = k_r * ov - kdw * vn
                 if fn <= 0.0:
-                    fn, mu = 1.0, 0.0  # in the margin, not reached: spring and damping, no friction
-            if fn <= 0.0:
-                continue
+                    continue
+            else:  # a predicted contact: its Coulomb limit from the force it would reach (0: no friction)
+                fn = max(k_r * ov_end, 0.0)
             tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
             vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-            e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, mu, kdw, ktw, k_r, dt, mi))
+            e = _add9(e, _contact_terms(nx, ny, nz, vn, fn, vt, wall_friction, kdw, ktw, k_r, dt, mi))
         # object particles (moving with their body)
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr[k]
